@@ -1,0 +1,45 @@
+"""The ``eccbridge`` command line.
+
+The group loads each subcommand's module only when that command runs, so that ``eccbridge --help``
+stays fast and the host package never imports ``sim_backend`` unless a simulation command is used.
+Each subcommand lives in its own module here and exposes a click command named ``command``.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+from eccbridge import __version__
+
+# command name -> (module under eccbridge.cli, one-line help shown by --help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "simulate": ("simulate", "Integrate the paper's model offline and write its trajectory."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(SUBCOMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        entry = SUBCOMMANDS.get(cmd_name)
+        if entry is None:
+            return None
+        module = importlib.import_module(f"eccbridge.cli.{entry[0]}")
+        command: click.Command = module.command
+        return command
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, SUBCOMMANDS[name][1]) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup)
+@click.version_option(__version__, prog_name="eccbridge")
+def main() -> None:
+    """eccbridge: drive, record and simulate the two-eccentric vibration robot."""

@@ -1,0 +1,37 @@
+"""Helpers shared by the CLI commands: turning library errors into one line and an exit code."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
+
+import click
+
+from eccbridge.errors import EXIT_INTERRUPTED, EccbridgeError
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+
+def fail(message: str, exit_code: int) -> None:
+    """Print ``eccbridge: error: <message>`` on stderr and exit with ``exit_code``."""
+    click.echo(f"eccbridge: error: {message}", err=True)
+    sys.exit(exit_code)
+
+
+def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
+    """Wrap a command body so that library errors and Ctrl-C end in one line, never a traceback."""
+
+    @functools.wraps(func)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
+        try:
+            return func(*args, **kwargs)
+        except EccbridgeError as exc:
+            fail(str(exc), exc.exit_code)
+        except KeyboardInterrupt:
+            fail("interrupted", EXIT_INTERRUPTED)
+        raise AssertionError("unreachable")
+
+    return wrapper
