@@ -1,0 +1,152 @@
+// Speed estimate, wheel angle, PID speed controller and the control-tick scheduler.
+//
+// Plain C++ (no Arduino or AVR headers): the sketch runs it at ECCB_CONTROL_RATE_HZ and the host's
+// unit tests (firmware/tests) run it against a motor model. Everything is fixed-size, no heap.
+// Floats are single precision; the per-tick path avoids divisions (reciprocals are precomputed)
+// because the AVR has no FPU and a float division costs ~30 us there.
+#ifndef ECCB_CONTROL_H
+#define ECCB_CONTROL_H
+
+#include <stdint.h>
+
+#include "config.h"
+
+static const float ECCB_TWO_PI = 6.28318530718f;
+
+// The tick period and the count-to-angle factor, fixed at compile time so that the compiler folds
+// them into constants (no RAM, no run-time division).
+static const float ECCB_RATE_HZ = (float)ECCB_CONTROL_RATE_HZ;
+static const float ECCB_DT = 1.0f / (float)ECCB_CONTROL_RATE_HZ;
+static const float ECCB_RAD_PER_COUNT = ECCB_TWO_PI / (float)ECCB_ENCODER_CPR;
+// Speed estimate: rad/s per count of difference over the window.
+static const float ECCB_SPEED_SCALE =
+    ECCB_TWO_PI * (float)ECCB_CONTROL_RATE_HZ / ((float)ECCB_ENCODER_CPR * (float)ECCB_SPEED_WINDOW);
+
+// Out of line on purpose: inlined, each float comparison is a library call plus register moves,
+// and these helpers are used often enough for that to cost flash.
+float eccb_clampf(float v, float lo, float hi);
+
+// Float tests on the IEEE 754 bit pattern: integer compares of a few cycles instead of the AVR
+// float library's ~50-cycle comparison calls, on the control tick's hot path. Exact for every
+// value except NaN (which never reaches them: all inputs are checked finite on arrival).
+inline uint32_t eccb_bits(float v) {
+    union {
+        float f;
+        uint32_t u;
+    } c;
+    c.f = v;
+    return c.u;
+}
+inline bool eccb_gt0(float v) { return (int32_t)eccb_bits(v) > 0; }          // v > 0
+inline bool eccb_lt0(float v) { return eccb_bits(v) > 0x80000000UL; }         // v < 0
+inline bool eccb_gt1(float v) { return (int32_t)eccb_bits(v) > 0x3F800000L; }  // v > 1
+inline bool eccb_ltm1(float v) { return eccb_bits(v) > 0xBF800000UL; }         // v < -1
+// clamp to [-1, 1]
+inline float eccb_clamp1(float v) { return eccb_gt1(v) ? 1.0f : (eccb_ltm1(v) ? -1.0f : v); }
+// round(|v| * 255) for |v| <= 1, in integer arithmetic on the bits (the 8-bit PWM value).
+uint8_t eccb_pwm8(float v);
+// True for a finite float (not NaN, not +-inf), without libm: NaN - NaN and inf - inf are NaN.
+bool eccb_finite(float v);
+
+// Speed from encoder counts over a sliding window: w = (c[k] - c[k-N]) * 2*pi / (cpr * N * dt).
+//
+// Why a window and not edge timing: at 1 kHz one count of a 1920-count wheel is 3.3 rad/s, so a
+// one-tick difference is useless; a 16-tick window gives 0.2 rad/s resolution at a delay of 8 ms,
+// small against the 90 ms mechanical time constant and the ~480 ms period of a wheel turn, and it
+// costs one subtraction and one multiplication per tick, no timestamps in the interrupt.
+// The history keeps only the low 16 bits of each count: the difference over a window is far below
+// 2^15 at any speed the motor reaches, so 16-bit wrapping arithmetic is exact and halves the RAM.
+// It takes raw (never reset) counts, so RESET_ENCODERS does not disturb it.
+// The tick stores only the integer count difference; the float speed is computed when someone
+// needs it (the PID of a closed-loop wheel, telemetry), so idle and open-loop wheels cost no
+// float arithmetic.
+struct SpeedEstimator {
+    uint16_t hist[ECCB_SPEED_WINDOW];  // low 16 bits of the counts of the last N ticks
+    uint8_t idx;                       // slot of the oldest count (= the next to overwrite)
+    int16_t diff;                      // counts over the window at the last update
+
+    // `raw` the current count: the history is filled with it, so the estimate starts at 0 (as if
+    // the wheel had been still). ECCB_ENCODER_CPR counts per turn, one update per tick.
+    void init(int32_t raw);
+    // One tick: the new count in.
+    void update(int32_t raw);
+    // The speed estimate, rad/s.
+    float w() const { return diff == 0 ? 0.0f : (float)diff * ECCB_SPEED_SCALE; }
+};
+
+// The wheel's angle in whole counts, 0 <= pos < cpr, tracked incrementally from the (resettable)
+// count so that no 32-bit division runs per tick. Angle = 2*pi*pos/cpr = 2*pi*(count mod cpr)/cpr
+// with the modulo toward minus infinity (docs/protocol.md section 3). It starts where the count
+// is 0 (boot, RESET_ENCODERS). A tick moves the count by far less than a turn (at most ~420
+// counts even for a 65535-count wheel at 40 rad/s), so one add or subtract of cpr normalises it.
+struct WheelAngle {
+    int32_t last;   // count at the last update
+    uint16_t pos;   // count mod ECCB_ENCODER_CPR
+
+    void init() {  // count 0, angle 0
+        last = 0;
+        pos = 0;
+    }
+    void update(int32_t count);
+    float rad() const { return (float)pos * ECCB_RAD_PER_COUNT; }
+};
+
+struct PidGains {
+    float kp;   // duty per rad/s of error
+    float ki;   // duty per rad of integrated error (duty per rad/s per s)
+    float kd;   // duty per rad/s^2 (on the measurement, see Pid)
+    float kff;  // feed-forward duty per rad/s of setpoint
+};
+
+// Speed PID with feed-forward, output a duty in [-1, 1]:
+//
+//   u = kff*sp + kp*e + I - kd*dw/dt,    e = sp - w,    I += ki*e*dt
+//
+// - The integrator I is kept in duty units, so changing ki at run time does not bump the output.
+// - The derivative acts on the measurement, not the error: a setpoint step gives no kick.
+// - Anti-windup by conditional integration: the integrator does not grow while the output is
+//   saturated and the error would drive it further into saturation, and |I| <= 1. So after a long
+//   saturation the output leaves the limit as soon as the error changes sign.
+// - Bumpless switching from open loop: start() sets I so that the controller would hold the
+//   present operating point with the duty in force: I = duty - kff*w (= the duty when kff = 0).
+//
+// The gains are kept pre-scaled for the fixed tick (ki*dt, kd/dt) so that a tick spends no
+// multiplication on dt; an AVR float operation costs 5-10 us.
+struct Pid {
+    float kp;
+    float ki_dt;      // ki * dt
+    float kd_rate;    // kd / dt
+    float kff;
+    float integ;      // I, duty
+    float prev_meas;  // w at the previous update, for the derivative
+    bool have_prev;   // false on the first update after reset/start: no derivative term
+    bool saturated;   // the last output was at its limit: |u| >= 1 before clamping
+
+    void set_gains(const PidGains& g);           // keeps the controller state
+    void reset();                                // I = 0, no derivative history
+    void start(float duty_in_force, float meas);  // bumpless entry into closed loop
+    float update(float sp, float meas);          // one tick (dt = ECCB_DT)
+};
+
+// A micros()-driven fixed-rate scheduler. poll(now) says whether a tick is due; ticks are spaced
+// exactly `period` apart on average (due += period), so jitter in the main loop does not change
+// the rate. A tick that starts one full period late or later has lost ticks: it counts as an
+// overrun and the schedule restarts from `now` (no burst of catch-up ticks). A tick whose own
+// execution exceeded the period is an overrun too (at most one count per tick).
+struct TickScheduler {
+    uint32_t due;        // start time of the next tick, us (wrapping); period ECCB_CONTROL_PERIOD_US
+    uint16_t overruns;   // cumulative, wraps at 2^16
+    uint16_t loop_max;   // longest execution since clear_max(), us
+    bool overran;        // an overrun since clear_max()
+    bool late;           // the current tick started a period late (set by poll)
+
+    void init(uint32_t now);
+    bool poll(uint32_t now);
+    void finish(uint32_t exec_us);  // after the tick: its execution time
+    void clear_max() {
+        loop_max = 0;
+        overran = false;
+    }
+};
+
+#endif  // ECCB_CONTROL_H

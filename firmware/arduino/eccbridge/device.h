@@ -1,0 +1,64 @@
+// The whole device apart from its hardware: motion, safety, telemetry, answers. Plain C++.
+//
+// The sketch (eccbridge.ino) owns one Device, reads the encoders, feeds received frames to
+// commands_handle() (commands.h), runs device_tick() at the control rate and writes the duties
+// it leaves in motion.w[i].duty_out to the H-bridge. The host's tests drive the same code with a
+// motor model and a capture port, so what they check is what the board does.
+#ifndef ECCB_DEVICE_H
+#define ECCB_DEVICE_H
+
+#include <stdint.h>
+
+#include "config.h"
+#include "control.h"
+#include "motion.h"
+#include "report.h"
+#include "safety.h"
+
+// Receive-side counters owned by the UART driver and the frame decoder (cumulative, wrapping).
+struct LinkStats {
+    uint16_t rx_errors;     // frames dropped as bad (CRC, COBS, length, unknown type)
+    uint16_t rx_overflows;  // bytes lost to a full receive buffer or a UART overrun
+};
+
+// The last answered command and its answer, for the no-double-application rule (section 2).
+struct AnswerMemory {
+    bool valid;
+    bool nack;
+    uint8_t type;
+    uint8_t error;   // NACK.error
+    uint16_t seq;
+    int32_t value;   // ACK.value or NACK.detail
+};
+
+struct Device {
+    Motion motion;
+    HostWatchdog host_wd;
+    EstopLatch estop;
+    TickScheduler sched;
+    Reporter out;
+    AnswerMemory last;
+    int32_t enc_offset[ECCB_N_WHEELS];  // raw count at the last RESET_ENCODERS
+    int32_t count[ECCB_N_WHEELS];       // host counts (raw - offset) at the last tick
+    uint32_t tel_seq;                   // TELEMETRY.tel_seq of the next telemetry tick
+    uint16_t tel_n;                     // telemetry every tel_n ticks; 0 = off
+    uint16_t tel_countdown;             // ticks until the next telemetry frame
+    uint16_t rx_seen;                   // rx_errors + rx_overflows at the last telemetry frame
+    uint16_t reset_cause;               // EVENT(BOOT).detail (MCUSR bits on the AVR)
+    bool mcu_wdt_reset;                 // TELEMETRY flag MCU_WATCHDOG_RESET (until HELLO)
+};
+
+// reset_cause: MCUSR-style bits (bit 3 WDRF = hardware watchdog reset).
+void device_init(Device* d, uint32_t now_us,
+                 const int32_t raw[ECCB_N_WHEELS], uint16_t reset_cause);
+// Queues EVENT(BOOT) (the sketch calls it once, when ready).
+void device_boot_event(Device* d, uint32_t now_us);
+// Bookkeeping after the ESTOP latch was set (by the receive interrupt or the parser): EVENT(ESTOP)
+// first, then every wheel idle (profiles aborted, PID reset). Cheap when there is nothing new;
+// called from every main-loop pass and every tick.
+void device_service_estop(Device* d, uint32_t now_us);
+// One control tick starting at t_us with the raw encoder counts read at its start.
+void device_tick(Device* d, uint32_t t_us, const int32_t raw[ECCB_N_WHEELS],
+                 const LinkStats& link);
+
+#endif  // ECCB_DEVICE_H

@@ -1,0 +1,94 @@
+// eccbridge firmware: the Arduino end of the two-eccentric vibration rig.
+//
+// Spec: docs/protocol.md (the wire protocol); pins, build and options: docs/firmware.md.
+// This file holds setup() and loop() only; every concern has its own file (as in Grbl):
+//   config.h     compile-time options          cpu_map.h   pins and registers per board
+//   serial       UART rings, real-time ESTOP   encoders    quadrature interrupts
+//   motors       H-bridge outputs              board       reset cause, AVR watchdog, LED
+//   control      speed estimate, PID, tick scheduler (plain C++, host-tested)
+//   profile      profile tables and executor   (plain C++, host-tested)
+//   safety.h     host watchdog, e-stop latch   (plain C++, host-tested)
+//   motion       wheel modes and the control tick; device: state, tick, telemetry
+//   commands     received frames: dedup, validation, dispatch; report: outgoing frames
+//   protocol     the frame codec (shared with the host's tests)
+// No heap, no Arduino String, no Serial: fixed buffers only.
+#include "board.h"
+#include "commands.h"
+#include "config.h"
+#include "device.h"
+#include "encoders.h"
+#include "motors.h"
+#include "protocol.h"
+#include "serial.h"
+
+static Device g_dev;
+static ProtoDecoder g_dec;
+
+void setup() {
+    const uint16_t cause = board_reset_cause();
+    motors_init();  // outputs off before anything else
+    board_led_init();
+    encoders_init();
+    int32_t raw[ECCB_N_WHEELS];
+    encoders_read(raw);
+    device_init(&g_dev, micros(), raw, cause);
+    serial_init(ECCB_BAUD, &g_dev.estop);
+    board_wdt_start();
+    device_boot_event(&g_dev, micros());
+}
+
+void loop() {
+    board_wdt_kick();
+
+    // Control tick, when due (micros() scheduler: Timer0 keeps micros() and the PWM on 5/6).
+    const uint32_t now = micros();
+    if (g_dev.sched.poll(now)) {
+#if ECCB_TICK_PIN
+        board_led(true);
+#endif
+        int32_t raw[ECCB_N_WHEELS];
+        encoders_read(raw);
+        LinkStats link;
+        link.rx_errors = (uint16_t)g_dec.errors();
+        link.rx_overflows = serial_rx_overflows();
+        device_tick(&g_dev, now, raw, link);
+        motors_apply(g_dev.motion.w[0].duty_out, g_dev.motion.w[1].duty_out, g_dev.estop);
+        g_dev.sched.finish(micros() - now);
+#if ECCB_TICK_PIN
+        board_led(false);
+#endif
+    }
+
+    // Received bytes, at most one frame per pass so that the next tick is not delayed.
+    for (uint8_t budget = PROTO_MAX_FRAME; budget != 0; --budget) {
+        const int16_t c = serial_read();
+        if (c < 0) {
+            break;
+        }
+        const uint32_t unknown_before = g_dec.unknown_type;
+        ProtoFrame frame;  // on the stack: only live while one frame is handled
+        if (g_dec.push((uint8_t)c, &frame)) {
+            int32_t raw[ECCB_N_WHEELS];
+            encoders_read(raw);
+            commands_handle(&g_dev, frame, micros(), raw);
+            break;
+        }
+        if (g_dec.unknown_type != unknown_before) {
+            // CRC-correct but of a type this protocol does not define: still a sign of life
+            // for the host watchdog (docs/protocol.md 3: "any type, CRC correct").
+            g_dev.host_wd.feed(micros());
+        }
+    }
+
+    device_service_estop(&g_dev, micros());
+    g_dev.out.flush_events();
+
+#if !ECCB_TICK_PIN
+    static bool g_led;
+    const bool fault = g_dev.estop.is_latched() || g_dev.host_wd.tripped;
+    if (fault != g_led) {
+        board_led(fault);
+        g_led = fault;
+    }
+#endif
+}

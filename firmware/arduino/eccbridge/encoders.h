@@ -1,0 +1,22 @@
+// Quadrature encoders: x4 decoding in interrupts, 32-bit counts read atomically. AVR only.
+//
+// Channel A of each wheel is on an external interrupt (INT0/INT1 on the Uno, pins 2 and 3), set
+// to fire on any edge (not low level, which the simavr emulator polls every cycle); channel B
+// fires a pin-change interrupt (Uno) or two more external interrupts (Mega). Every interrupt
+// reads both channels and steps the count through the table in quadrature.h, so each edge of
+// either channel counts: ECCB_ENCODER_CPR counts per wheel turn.
+// The counts are raw (never reset, wrapping at 2^32); RESET_ENCODERS is an offset kept by the
+// logic (device.h), so the speed estimate never sees a jump.
+#ifndef ECCB_ENCODERS_H
+#define ECCB_ENCODERS_H
+
+#include <stdint.h>
+
+#include "config.h"
+
+void encoders_init();
+// Both raw counts, read with interrupts masked (a 32-bit read is four byte loads on the AVR and
+// could otherwise tear between them).
+void encoders_read(int32_t raw[ECCB_N_WHEELS]);
+
+#endif  // ECCB_ENCODERS_H
