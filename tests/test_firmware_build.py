@@ -66,6 +66,30 @@ def test_firmware_builds_within_budget(board: str, tmp_path: Path) -> None:
     assert lines[0].startswith(":") and lines[-1] == ":00000001FF"
 
 
+@pytest.mark.parametrize("board", ["uno", "mega"])
+def test_firmware_keeps_constant_tables_out_of_ram(board: str, tmp_path: Path) -> None:
+    """Static RAM is variables: no constant table copied from flash to RAM at boot.
+
+    On the AVR, .rodata is part of .data (RAM). avr-gcc turns a dense switch into such a table
+    (CSWTCH.*): proto_payload_size() once cost the Uno 112 bytes of RAM that way. Constant tables
+    belong in PROGMEM; the few initialised variables the sketch may have fit in 16 bytes.
+    """
+    need_toolchain()
+    result = make(f"BOARD={board}", f"BUILD_DIR={tmp_path}")
+    assert result.returncode == 0, result.stdout + result.stderr
+    elf = tmp_path / "eccbridge.elf"
+    sections = subprocess.run(
+        [require_tool("avr-size"), "-A", str(elf)], capture_output=True, text=True, check=True
+    ).stdout
+    data = next(int(ln.split()[1]) for ln in sections.splitlines() if ln.startswith(".data "))
+    symbols = subprocess.run(
+        [require_tool("avr-nm"), "-S", str(elf)], capture_output=True, text=True, check=True
+    ).stdout
+    tables = [ln for ln in symbols.splitlines() if "CSWTCH" in ln]
+    assert tables == [], tables
+    assert data <= 16, sections
+
+
 def test_firmware_fixed_output_paths() -> None:
     need_toolchain()
     result = make("paths")

@@ -73,6 +73,7 @@ GROUPS = {
     "scheduler": "fixed-rate tick scheduler and overrun accounting",
     "pwm8": "8-bit PWM from the duty",
     "quadrature": "x4 quadrature decoding table",
+    "codec": "byte-wise CRC, payload-size tables and the interrupt's ESTOP check vs references",
 }
 
 

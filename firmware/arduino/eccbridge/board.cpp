@@ -61,7 +61,10 @@ ISR(WDT_vect) {
 
 void board_led_init() {
     ECCB_OUT_LOW(LED_PORT, LED_BIT);
-    pinMode(PIN_FAULT_LED, OUTPUT);
+    const uint8_t sreg = SREG;
+    cli();  // as pinMode(PIN_FAULT_LED, OUTPUT), without the core's pin tables
+    LED_DDR |= (uint8_t)LED_BIT;
+    SREG = sreg;
 }
 
 void board_led(bool on) {

@@ -92,10 +92,10 @@
 
 // ---- Profiles -------------------------------------------------------------------------------
 // Points per wheel table (HELLO_REPLY.max_profile_points). Each point costs 8 bytes of RAM per
-// wheel (two f32, stored exactly as received). 24 on the Mega; 16 on the Uno, whose 50% budget
-// of static RAM (1024 bytes) cannot hold 2 x 24 x 8 = 384 bytes of tables next to the receive
-// and transmit rings, the frame decoder and the controllers. The host reads the value from
-// HELLO_REPLY and splits longer profiles itself.
+// wheel (two f32, stored exactly as received). 24 on the Mega; 16 on the Uno, where 24 would
+// take static RAM from 876 to 1004 of 2048 bytes (49%, at the edge of the 50% budget, with no
+// room left for future work; docs/firmware.md). The host reads the value from HELLO_REPLY and
+// splits longer profiles itself.
 #ifndef ECCB_MAX_PROFILE_POINTS
 #if defined(__AVR_ATmega328P__)
 #define ECCB_MAX_PROFILE_POINTS 16

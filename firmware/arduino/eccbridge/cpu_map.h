@@ -54,6 +54,10 @@
 #define ENC0_STATE(pind) ((uint8_t)((((pind) >> 1) & 0x02u) | (((pind) >> 4) & 0x01u)))  // PD2, PD4
 #define ENC1_STATE(pind) ((uint8_t)((((pind) >> 2) & 0x02u) | (((pind) >> 7) & 0x01u)))  // PD3, PD7
 #define ENC_PORT_READ() (PIND)
+// The four inputs, for their direction and pull-up bits (all on port D).
+#define ENC_DDR DDRD
+#define ENC_PORT PORTD
+#define ENC_BITS (_BV(2) | _BV(3) | _BV(4) | _BV(7))
 
 // UART0
 #define ECCB_UART_RX_vect USART_RX_vect
@@ -84,6 +88,12 @@
 #define STBY_BIT _BV(4)
 #define LED_PORT PORTB  // D13
 #define LED_BIT _BV(5)
+// Direction registers of the outputs: D5, D6 on port D, D8-D13 on port B.
+#define PWM_DDR DDRD
+#define PWM_DDR_BITS (PWM0_BIT | PWM1_BIT)
+#define BRIDGE_DDR DDRB  // IN1/IN2 of both motors and STBY
+#define BRIDGE_DDR_BITS (M0_IN1_BIT | M0_IN2_BIT | M1_IN1_BIT | M1_IN2_BIT | STBY_BIT)
+#define LED_DDR DDRB
 
 #elif defined(__AVR_ATmega2560__)
 
@@ -95,6 +105,13 @@
 
 #define ENC0_STATE_M() ((uint8_t)(((PINE >> 3) & 0x02u) | ((PIND >> 3) & 0x01u)))  // PE4, PD3
 #define ENC1_STATE_M() ((uint8_t)(((PINE >> 4) & 0x02u) | ((PIND >> 2) & 0x01u)))  // PE5, PD2
+// The four inputs, for their direction and pull-up bits: A on port E, B on port D.
+#define ENC_A_DDR DDRE
+#define ENC_A_PORT PORTE
+#define ENC_A_BITS (_BV(4) | _BV(5))
+#define ENC_B_DDR DDRD
+#define ENC_B_PORT PORTD
+#define ENC_B_BITS (_BV(3) | _BV(2))
 
 #define ECCB_UART_RX_vect USART0_RX_vect
 #define ECCB_UART_UDRE_vect USART0_UDRE_vect
@@ -123,6 +140,12 @@
 #define STBY_BIT _BV(6)
 #define LED_PORT PORTB  // D13
 #define LED_BIT _BV(7)
+// Direction registers of the outputs (each port's DDR), as pinMode(pin, OUTPUT) sets them.
+#define PWM0_DDR DDRE
+#define PWM1_DDR DDRH
+#define M0_DDR DDRH  // IN1, IN2
+#define M1_DDR DDRB  // IN1, IN2, and STBY and the LED
+#define LED_DDR DDRB
 
 #else
 #error "eccbridge supports the ATmega328P (Uno) and the ATmega2560 (Mega 2560)"

@@ -62,11 +62,28 @@ ISR(INT2_vect, ISR_ALIASOF(INT5_vect));
 #endif
 
 void encoders_init() {
-    const uint8_t mode = ECCB_ENCODER_PULLUPS ? INPUT_PULLUP : INPUT;
-    pinMode(PIN_ENC0_A, mode);
-    pinMode(PIN_ENC0_B, mode);
-    pinMode(PIN_ENC1_A, mode);
-    pinMode(PIN_ENC1_B, mode);
+    // Inputs, with or without the pull-ups, as pinMode(pin, INPUT_PULLUP / INPUT) sets them
+    // (direction bit clear, port bit = pull-up), without the core's pin tables.
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+#if defined(ECCB_CPU_UNO)
+        ENC_DDR &= (uint8_t)~ENC_BITS;
+#if ECCB_ENCODER_PULLUPS
+        ENC_PORT |= (uint8_t)ENC_BITS;
+#else
+        ENC_PORT &= (uint8_t)~ENC_BITS;
+#endif
+#elif defined(ECCB_CPU_MEGA)
+        ENC_A_DDR &= (uint8_t)~ENC_A_BITS;
+        ENC_B_DDR &= (uint8_t)~ENC_B_BITS;
+#if ECCB_ENCODER_PULLUPS
+        ENC_A_PORT |= (uint8_t)ENC_A_BITS;
+        ENC_B_PORT |= (uint8_t)ENC_B_BITS;
+#else
+        ENC_A_PORT &= (uint8_t)~ENC_A_BITS;
+        ENC_B_PORT &= (uint8_t)~ENC_B_BITS;
+#endif
+#endif
+    }
     delayMicroseconds(50);  // let the pull-ups charge the lines before the first read
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         g_raw[0] = 0;

@@ -64,11 +64,19 @@ uint8_t to_pwm(float duty, bool reverse, int8_t* dir) {
 }  // namespace
 
 void motors_init() {
-    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { all_off(); }
-    const uint8_t pins[] = {PIN_PWM0, PIN_PWM1, PIN_M0_IN1, PIN_M0_IN2, PIN_M1_IN1, PIN_M1_IN2,
-                            PIN_STBY};
-    for (uint8_t i = 0; i < sizeof pins; ++i) {
-        pinMode(pins[i], OUTPUT);  // the port bits are low already: no glitch
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+        all_off();
+        // D5, D6, D8-D12 to outputs (the port bits are low already: no glitch), written to the
+        // direction registers as pinMode(pin, OUTPUT) does, without the core's pin tables.
+#if defined(ECCB_CPU_UNO)
+        PWM_DDR |= (uint8_t)PWM_DDR_BITS;
+        BRIDGE_DDR |= (uint8_t)BRIDGE_DDR_BITS;
+#elif defined(ECCB_CPU_MEGA)
+        PWM0_DDR |= (uint8_t)PWM0_BIT;
+        PWM1_DDR |= (uint8_t)PWM1_BIT;
+        M0_DDR |= (uint8_t)(M0_IN1_BIT | M0_IN2_BIT);
+        M1_DDR |= (uint8_t)(M1_IN1_BIT | M1_IN2_BIT | STBY_BIT);
+#endif
     }
     ECCB_OUT_HIGH(STBY_PORT, STBY_BIT);  // driver enabled; the outputs stay off until commanded
 }

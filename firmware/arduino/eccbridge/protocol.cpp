@@ -3,6 +3,15 @@
 
 #include <string.h>
 
+#ifdef __AVR__
+#include <avr/pgmspace.h>
+#define PROTO_ROM PROGMEM
+#define PROTO_ROM_BYTE(p) pgm_read_byte(p)
+#else
+#define PROTO_ROM
+#define PROTO_ROM_BYTE(p) (*(p))
+#endif
+
 // f32 fields need a 32-bit float (a C++98-compatible static assertion: the build may not be C++11).
 typedef char proto_float_is_32_bits[sizeof(float) == 4 ? 1 : -1];
 
@@ -22,20 +31,38 @@ float proto_get_f32(const uint8_t* p) {
 // ---------------------------------------------------------------------------------------------
 // CRC
 
+namespace {
+
+// One byte of the MSB-first 0x1021 shift register, in its byte-wise form
+//   x = (crc >> 8) ^ byte;  x ^= x >> 4;  crc = (crc << 8) ^ (x << 12) ^ (x << 5) ^ x
+// (x folds the top byte into the polynomial's taps x^12, x^5 and x^0 at once), written on the two
+// bytes of the register: avr-gcc -Os compiles a 16-bit `x << 5` to a five-step loop, but these
+// 8-bit shifts to swap/lsr/andi. 27 AVR cycles per byte in crc16_ccitt's loop (the 16-bit form
+// took 52), no table.
+inline void crc_step(uint8_t* hi, uint8_t* lo, uint8_t byte) __attribute__((always_inline));
+inline void crc_step(uint8_t* hi, uint8_t* lo, uint8_t byte) {
+    uint8_t x = (uint8_t)(*hi ^ byte);
+    x = (uint8_t)(x ^ (uint8_t)(x >> 4));
+    *hi = (uint8_t)(*lo ^ (uint8_t)(x << 4) ^ (uint8_t)(x >> 3));  // high bytes of x<<12, x<<5
+    *lo = (uint8_t)((uint8_t)(x << 5) ^ x);                         // low bytes of x<<5, x
+}
+
+}  // namespace
+
 uint16_t crc16_ccitt_update(uint16_t crc, uint8_t byte) {
-    // Byte-wise form of the MSB-first 0x1021 shift register: x folds the top byte into the four
-    // taps of the polynomial (x^12, x^5, x^0) at once.
-    uint8_t x = (uint8_t)((crc >> 8) ^ byte);
-    x = (uint8_t)(x ^ (x >> 4));
-    return (uint16_t)((crc << 8) ^ ((uint16_t)x << 12) ^ ((uint16_t)x << 5) ^ (uint16_t)x);
+    uint8_t hi = (uint8_t)(crc >> 8);
+    uint8_t lo = (uint8_t)crc;
+    crc_step(&hi, &lo, byte);
+    return (uint16_t)(((uint16_t)hi << 8) | lo);
 }
 
 uint16_t crc16_ccitt(const uint8_t* data, size_t n) {
-    uint16_t crc = 0xFFFF;
-    for (size_t i = 0; i < n; ++i) {
-        crc = crc16_ccitt_update(crc, data[i]);
+    uint8_t hi = 0xFF;
+    uint8_t lo = 0xFF;
+    for (const uint8_t* end = data + n; data != end; ++data) {
+        crc_step(&hi, &lo, *data);
     }
-    return crc;
+    return (uint16_t)(((uint16_t)hi << 8) | lo);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -351,30 +378,35 @@ size_t encode_ground_truth(const MsgGroundTruth& m, uint16_t seq, uint8_t flags,
 // ---------------------------------------------------------------------------------------------
 // Decoding
 
+namespace {
+
+// Payload sizes of the host-to-device types 0x01..0x0E and of the device-to-host types
+// 0x40..0x44, both ranges without gaps. Tables rather than a switch: avr-gcc turns that switch
+// into a 112-entry table (0x01..0x70) in .rodata, which the AVR copies to RAM at boot. These 19
+// bytes stay in flash on the AVR (PROGMEM) and are plain constants on the host.
+const uint8_t PL_COMMANDS[] PROTO_ROM = {
+    PL_HELLO,          PL_HEARTBEAT,    PL_SET_DUTY,      PL_SET_SPEED,    PL_STOP,
+    PL_ESTOP,          PL_CLEAR_ESTOP,  PL_SET_PID,       PL_SET_TELEMETRY,
+    PL_RESET_ENCODERS, PL_SET_WATCHDOG, PL_PROFILE_BEGIN, PL_PROFILE_DATA, PL_PROFILE_START};
+const uint8_t PL_REPLIES[] PROTO_ROM = {PL_HELLO_REPLY, PL_ACK, PL_NACK, PL_TELEMETRY, PL_EVENT};
+
+// The tables cover the enum's ranges exactly (C++98-compatible static assertions).
+typedef char proto_commands_span[sizeof PL_COMMANDS == MSG_PROFILE_START - MSG_HELLO + 1 ? 1 : -1];
+typedef char proto_replies_span[sizeof PL_REPLIES == MSG_EVENT - MSG_HELLO_REPLY + 1 ? 1 : -1];
+
+}  // namespace
+
 int proto_payload_size(uint8_t type) {
-    switch (type) {
-        case MSG_HELLO: return PL_HELLO;
-        case MSG_HEARTBEAT: return PL_HEARTBEAT;
-        case MSG_SET_DUTY: return PL_SET_DUTY;
-        case MSG_SET_SPEED: return PL_SET_SPEED;
-        case MSG_STOP: return PL_STOP;
-        case MSG_ESTOP: return PL_ESTOP;
-        case MSG_CLEAR_ESTOP: return PL_CLEAR_ESTOP;
-        case MSG_SET_PID: return PL_SET_PID;
-        case MSG_SET_TELEMETRY: return PL_SET_TELEMETRY;
-        case MSG_RESET_ENCODERS: return PL_RESET_ENCODERS;
-        case MSG_SET_WATCHDOG: return PL_SET_WATCHDOG;
-        case MSG_PROFILE_BEGIN: return PL_PROFILE_BEGIN;
-        case MSG_PROFILE_DATA: return PL_PROFILE_DATA;
-        case MSG_PROFILE_START: return PL_PROFILE_START;
-        case MSG_HELLO_REPLY: return PL_HELLO_REPLY;
-        case MSG_ACK: return PL_ACK;
-        case MSG_NACK: return PL_NACK;
-        case MSG_TELEMETRY: return PL_TELEMETRY;
-        case MSG_EVENT: return PL_EVENT;
-        case MSG_GROUND_TRUTH: return PL_GROUND_TRUTH;
-        default: return -1;
+    if (type >= MSG_HELLO && type <= MSG_PROFILE_START) {
+        return PROTO_ROM_BYTE(&PL_COMMANDS[type - MSG_HELLO]);
     }
+    if (type >= MSG_HELLO_REPLY && type <= MSG_EVENT) {
+        return PROTO_ROM_BYTE(&PL_REPLIES[type - MSG_HELLO_REPLY]);
+    }
+    if (type == MSG_GROUND_TRUTH) {
+        return PL_GROUND_TRUTH;
+    }
+    return -1;
 }
 
 void ProtoDecoder::reset() {
@@ -444,15 +476,52 @@ bool ProtoDecoder::push(uint8_t byte, ProtoFrame* out) {
 }
 
 bool proto_is_estop_frame(const uint8_t* cobs_bytes, size_t n) {
+    // proto_cobs_decode() and the CRC specialised to the one size of an ESTOP frame (7 COBS bytes,
+    // 6 raw) and run in one pass, without calls or a buffer: in the receive interrupt a call would
+    // make every received byte save all the call-clobbered registers. Same verdict as decoding the
+    // 7 bytes with proto_cobs_decode() and checking type and CRC (firmware/tests/test_codec.cpp).
     if (n != PROTO_MIN_RAW + 1) {
         return false;
     }
-    uint8_t raw[PROTO_MIN_RAW];
-    size_t raw_len = 0;
-    if (!proto_cobs_decode(cobs_bytes, n, raw, sizeof raw, &raw_len) || raw_len != PROTO_MIN_RAW) {
-        return false;
+    uint8_t hi = 0xFF;
+    uint8_t lo = 0xFF;
+    uint8_t code_at = 0;  // position of the next COBS code byte
+    for (uint8_t i = 0; i < PROTO_MIN_RAW + 1; ++i) {
+        const uint8_t b = cobs_bytes[i];
+        if (b == 0) {
+            return false;
+        }
+        uint8_t r = b;  // raw byte i - 1
+        if (i == code_at) {
+            if (b > (uint8_t)(PROTO_MIN_RAW + 1 - i)) {
+                return false;  // the block runs past the end
+            }
+            code_at = (uint8_t)(i + b);
+            r = 0;  // the zero that ended the previous block (i = 0: none, skipped below)
+        }
+        // Every block ends within the 7 bytes and the last one at the end, so the 7 bytes decode
+        // to exactly 6 (a code byte is at most 7, never the 0xFF that stands for no zero).
+        if (i == 0) {
+            continue;
+        }
+        if (i == 1) {
+            if (r != MSG_ESTOP) {
+                return false;
+            }
+        } else if (i == 5) {
+            if (r != lo) {
+                return false;  // CRC, little-endian
+            }
+            continue;
+        } else if (i == 6) {
+            if (r != hi) {
+                return false;
+            }
+            continue;
+        }
+        crc_step(&hi, &lo, r);  // raw bytes 0..3: the header
     }
-    return raw[0] == MSG_ESTOP && crc16_ccitt(raw, 4) == proto_get_u16(raw + 4);
+    return true;
 }
 
 namespace {

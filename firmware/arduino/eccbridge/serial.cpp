@@ -36,7 +36,9 @@ EstopLatch* g_estop;
 
 }  // namespace
 
-ISR(ECCB_UART_RX_vect) {
+// flatten: inline what the interrupt calls (the ESTOP check, the motor cut), so that the
+// prologue saves only the registers the handler itself uses, on every received byte.
+ISR(ECCB_UART_RX_vect, __attribute__((flatten))) {
     const uint8_t status = UCSR0A;
     const uint8_t b = UDR0;
     if (status & _BV(DOR0)) {
