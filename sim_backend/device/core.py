@@ -1,0 +1,332 @@
+"""The virtual device: the firmware's main loop around the paper's physics, bytes in and bytes out.
+
+:class:`VirtualDevice` is what the Arduino would be if its motors, encoders and body were the
+model of :mod:`sim_backend.model`: it speaks ``docs/protocol.md`` through :mod:`eccbridge.protocol`,
+runs the firmware's control tick (:mod:`.firmware`: speed estimate, PID, profiles) every 1 ms of
+device time, and reports only what the firmware could see (encoder counts quantised from the
+wheel angles, speeds estimated from them), plus the simulated-only ``GROUND_TRUTH`` when asked.
+
+It is a pure core: :meth:`feed` (bytes arriving at the UART), :meth:`step` (one control tick),
+:meth:`drain` (bytes the UART would send). No threads, no clocks, no I/O, so that every transport
+(lockstep URL, real-time pseudo-terminal, TCP) wraps the same object and a test can drive it tick
+by tick.
+
+Wheel 0 is the longitudinal eccentric and moves the body through
+:class:`~sim_backend.model.line.LineRig`; wheel 1 turns on a fixed axle (:mod:`.axle`) and
+does not move the body until the planar model.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from eccbridge import protocol as p
+from eccbridge.errors import ModelError
+from sim_backend.model.encoder import Encoder
+from sim_backend.model.line import LineRig, Mode, RigState
+from sim_backend.model.params import Params
+
+from . import firmware as fw
+from .axle import AxleParams, AxleWheel
+
+log = logging.getLogger(__name__)
+
+MCUSR_PORF = 0x01
+MCUSR_EXTRF = 0x02
+
+CAPABILITIES = (
+    p.Capability.CLOSED_LOOP_SPEED
+    | p.Capability.TIME_PROFILES
+    | p.Capability.ANGLE_PROFILES
+    | p.Capability.GROUND_TRUTH
+    | p.Capability.RT_ESTOP
+)
+"""What the virtual board offers: everything but the hardware watchdog (it has no MCU)."""
+
+GROUND_TRUTH_FRAME_BYTES = 60
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceConfig:
+    """How this virtual board is built and wired.
+
+    ``baud`` is what the firmware was built for (it sets ``max_telemetry_hz``); ``rx_drain_ms`` > 0
+    stalls the main loop so that the 64-byte receive buffer is emptied only that often (the
+    overflow fault); ``measure_loop`` reports the Python time of each tick as ``loop_max_us``
+    (real-time transports; off in lockstep so that runs are bit-for-bit repeatable);
+    ``boot_cause`` is the MCUSR value reported by ``EVENT(BOOT)``; ``trace`` records every call
+    into the firmware logic with its inputs and outputs (:attr:`VirtualDevice.trace`), which is how
+    the tests replay a session through the C++ firmware and compare.
+    """
+
+    baud: int = fw.BAUD
+    rx_drain_ms: float = 0.0
+    measure_loop: bool = False
+    boot_cause: int = MCUSR_PORF
+    tx_ring_bytes: int = fw.TX_RING_BYTES
+    trace: bool = False
+    axle: AxleParams = field(default_factory=AxleParams)
+    initial: RigState = field(default_factory=RigState)
+
+
+class VirtualDevice:
+    """The sketch's ``loop()`` and the board's hardware around :class:`.firmware.Device`.
+
+    The hardware is modelled here: the encoders (counts quantised from the model's wheel angles),
+    the motors (``motors_apply``: 8-bit PWM of the tick's duty, off while the ESTOP is latched,
+    then the model's motor law from duty to torque), and the UART (the receive interrupt's ESTOP
+    shadow, the 64-byte receive ring, the 95-byte transmit ring whose free space decides whether
+    telemetry goes out). The firmware's logic is :mod:`.firmware`, a port of the C++.
+    """
+
+    def __init__(self, params: Params | None = None, config: DeviceConfig | None = None) -> None:
+        self.params = params or Params()
+        self.config = config or DeviceConfig()
+        cfg = self.config
+        self.control_rate_hz = fw.CONTROL_RATE_HZ
+        self._dt = 1.0 / self.control_rate_hz
+        self.encoder = Encoder(fw.ENCODER_CPR)
+        self.rig = LineRig(self.params, cfg.initial)
+        self.axle = AxleWheel(cfg.axle)
+        self.model_error: str | None = None
+        self.motor_duty = (0.0, 0.0)
+        """What the H-bridges apply: the PWM-quantised duties, 0 while the ESTOP is latched."""
+
+        self.ticks = 0
+        self._tx = bytearray()
+        self.tx_backlog: Callable[[], int] = lambda: 0
+        """Bytes written earlier and still in the transmit ring (the link sets this)."""
+        self.tx_ring_bytes = cfg.tx_ring_bytes
+        self._decoder = p.StreamDecoder()
+        self._unknown_seen = 0
+        self._isr_tail = b""
+        self._rx_buf = bytearray()
+        self._rx_drain_ticks = (
+            max(1, round(cfg.rx_drain_ms / 1000.0 * self.control_rate_hz))
+            if cfg.rx_drain_ms > 0
+            else 0
+        )
+        self.rx_overflows = 0
+        self.frames_received = 0
+        self.trace: list[tuple[object, ...]] | None = [] if cfg.trace else None
+        """With ``DeviceConfig.trace``: one entry per call into the firmware logic, ``(op,
+        inputs..., tx-space values it read, bytes it wrote)``; ops ``B`` boot, ``R`` received
+        bytes, ``E`` the interrupt's ESTOP, ``T`` tick (with both duties' float bits), ``S`` the
+        loop's ESTOP service and event flush."""
+        self._op_space: list[int] = []
+        self._op_out = bytearray()
+
+        # setup(): encoders read, device_init, EVENT(BOOT) queued.
+        self.fw = fw.Device(
+            self,
+            self._read_raw(),
+            cfg.boot_cause,
+            baud=cfg.baud,
+            board=int(p.Board.VIRTUAL),
+            capabilities=int(CAPABILITIES),
+        )
+        both = fw.TELEMETRY_WIRE_BYTES + GROUND_TRUTH_FRAME_BYTES
+        self.fw.max_telemetry_hz_gt = min(self.fw.max_telemetry_hz, cfg.baud * 8 // (100 * both))
+        self.fw.on_telemetry = self._after_telemetry
+        raw = self._read_raw()
+        self.fw.boot_event(0)
+        self.fw.out.flush_events()
+        self._traced("B", raw[0], raw[1], cfg.boot_cause)
+
+    # ------------------------------------------------------------------ the core API
+
+    @property
+    def tick_s(self) -> float:
+        """Device time per control tick."""
+        return self._dt
+
+    @property
+    def t_us(self) -> int:
+        """Device time of the current tick in microseconds (wrapping u32, as micros())."""
+        return (self.ticks * fw.CONTROL_PERIOD_US) & 0xFFFFFFFF
+
+    def feed(self, data: bytes) -> None:
+        """Bytes arriving at the UART now (between two control ticks)."""
+        if not data:
+            return
+        if self._rx_drain_ticks == 0:
+            # The main loop keeps up with the line (it handles a frame per pass, many passes per
+            # byte time), so the interrupt's ESTOP shadow and the parser alternate frame by frame.
+            start = 0
+            while start < len(data):
+                end = data.find(0, start)
+                end = len(data) if end < 0 else end + 1
+                piece = data[start:end]
+                self._isr_scan(piece)
+                self._parse(piece)
+                start = end
+            return
+        self._isr_scan(data)
+        room = max(0, fw.RX_RING_BYTES - len(self._rx_buf))
+        if len(data) > room:
+            self.rx_overflows += len(data) - room
+            data = data[:room]
+        self._rx_buf += data
+
+    def step(self) -> None:
+        """One control tick of ``loop()``, then the physics over the tick."""
+        dev = self.fw
+        t0 = time.perf_counter_ns() if self.config.measure_loop else 0
+        t_us = self.t_us
+        link = fw.LinkStats(self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF)
+        raw = self._read_raw()
+        dev.tick(t_us, raw, link)
+        if self.trace is not None:
+            w = dev.motion.w
+            self._traced(
+                "T", t_us, raw[0], raw[1], link.rx_errors, link.rx_overflows,
+                fw.bits(w[0].duty_out), fw.bits(w[1].duty_out),
+            )  # fmt: skip
+        self._motors_apply()
+        if self.config.measure_loop:
+            dev.sched.finish((time.perf_counter_ns() - t0) // 1000)
+        if self._rx_drain_ticks and self.ticks % self._rx_drain_ticks == 0 and self._rx_buf:
+            data = bytes(self._rx_buf)  # a stalled main loop finally reads its receive ring
+            self._rx_buf.clear()
+            self._parse(data)
+        dev.service_estop(t_us)
+        dev.out.flush_events()
+        self._traced("S", t_us)
+        self._physics()
+        self.ticks += 1
+
+    def drain(self) -> bytes:
+        """The bytes sent since the last drain."""
+        out = bytes(self._tx)
+        self._tx.clear()
+        return out
+
+    # ------------------------------------------------------------------ TxPort (the UART ring)
+
+    def space(self) -> int:
+        """``serial_tx_space``: free bytes in the transmit ring."""
+        free = self.tx_ring_bytes - self.tx_backlog() - len(self._tx)
+        if self.trace is not None:
+            self._op_space.append(free)
+        return free
+
+    def write(self, frame: bytes) -> None:
+        """``serial_write`` (on the board it waits for room; here it never blocks)."""
+        self._tx += frame
+        if self.trace is not None:
+            self._op_out += frame
+
+    def _traced(self, op: str, *inputs: object) -> None:
+        """Close one traced call: its inputs, the tx-space values it read, the bytes it wrote."""
+        if self.trace is not None:
+            self.trace.append((op, *inputs, tuple(self._op_space), bytes(self._op_out)))
+            self._op_space = []
+            self._op_out = bytearray()
+
+    # ------------------------------------------------------------------ receive path
+
+    def _isr_scan(self, data: bytes) -> None:
+        """The UART receive interrupt: an ESTOP frame cuts the motors at its delimiter.
+
+        It sees every byte, including those a full receive ring then loses, which is why the
+        emergency stop works even when the main loop is stalled.
+        """
+        if 0 not in data:
+            self._isr_tail = (self._isr_tail + data)[-(p.MAX_ENCODED + 1) :]
+            return
+        parts = (self._isr_tail + data).split(b"\0")
+        self._isr_tail = parts.pop()[-(p.MAX_ENCODED + 1) :]
+        for seg in parts:
+            # The shadow holds 7 bytes: an ESTOP frame is 6 raw bytes, 7 COBS bytes.
+            if len(seg) == 7 and _is_estop_frame(seg):
+                self.fw.estop.trigger()
+                self.motor_duty = (0.0, 0.0)  # motors_kill_from_isr
+                self._traced("E")
+
+    def _parse(self, data: bytes) -> None:
+        """The main loop's pass over received bytes: frames to ``commands_handle``."""
+        dev = self.fw
+        frames = self._decoder.feed(data)
+        unknown = self._decoder.stats.unknown_type
+        if unknown != self._unknown_seen:
+            # CRC-correct frames of an unknown type still feed the host watchdog (the sketch).
+            self._unknown_seen = unknown
+            dev.host_wd.feed(self.t_us)
+        raw = self._read_raw() if frames or self.trace is not None else (0, 0)
+        for frame in frames:
+            self.frames_received += 1
+            dev.handle(frame, self.t_us, raw)
+            dev.service_estop(self.t_us)
+            dev.out.flush_events()
+        self._traced("R", self.t_us, raw[0], raw[1], bytes(data))
+
+    # ------------------------------------------------------------------ hardware models
+
+    def _read_raw(self) -> tuple[int, int]:
+        """The encoders: counts of the true wheel angles (what the interrupt decoder holds)."""
+        counts = self.encoder.counts
+        return (
+            fw.wrap_i32(counts(self.rig.state.phi_rad)),
+            fw.wrap_i32(counts(self.axle.phi_rad)),
+        )
+
+    def _motors_apply(self) -> None:
+        """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
+        if self.fw.estop.latched:
+            self.motor_duty = (0.0, 0.0)
+            return
+        w = self.fw.motion.w
+        out = []
+        for i in range(fw.N_WHEELS):
+            d = w[i].duty_out
+            pwm = fw.pwm8(d)
+            out.append(0.0 if pwm == 0 else math.copysign(pwm / 255.0, d))
+        self.motor_duty = (out[0], out[1])
+
+    def _after_telemetry(self, t_us: int) -> None:
+        """Simulator only: GROUND_TRUTH after each telemetry frame, when asked.
+
+        It does not ask the ring for room (telemetry and ground truth, 116 bytes, never fit the
+        board's 95 at once); the lower rate cap with ground truth (80 % of the line for both
+        frames) leaves the line idle again before the next telemetry tick, so the firmware's own
+        decisions about room are the same as without it.
+        """
+        if self.fw.ground_truth:
+            self.fw.out.send(self._ground_truth(t_us))
+
+    def _ground_truth(self, t_us: int) -> p.GroundTruth:
+        st = self.rig.state
+        if self.model_error is None:
+            forces = self.rig.forces(self.motor_duty[0])
+            normal, friction = forces.N_n, forces.F_n
+        else:
+            normal = friction = math.nan
+        f32 = fw.f32
+        return p.GroundTruth(
+            t_us, f32(st.x_m), 0.0, 0.0, f32(st.v_m_s), 0.0, 0.0, f32(normal), f32(friction),
+            0.0, f32(st.phi_rad), f32(self.axle.phi_rad), 0 if st.mode is Mode.STICK else 1, 0, 0,
+        )  # fmt: skip
+
+    def _physics(self) -> None:
+        """The motors at the applied duties (zero-order hold over the tick), then the body."""
+        d0, d1 = self.motor_duty
+        if self.model_error is None:
+            try:
+                self.rig.advance(self._dt, d0)
+            except ModelError as exc:
+                self.model_error = str(exc)
+                log.warning("virtual device: the model stopped: %s", exc)
+        self.axle.advance(self._dt, d1)
+
+
+def _is_estop_frame(seg: bytes) -> bool:
+    """``proto_is_estop_frame``: whether the COBS bytes of one frame are a valid ESTOP frame."""
+    try:
+        frame = p.decode(seg)
+    except p.FrameError:
+        return False
+    return frame.type == p.MsgType.ESTOP

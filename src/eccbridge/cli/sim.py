@@ -1,0 +1,151 @@
+"""``eccbridge sim``: serve the simulated rig on a pseudo-terminal (and optionally TCP).
+
+The first line on standard output is the device path (flushed at once, so a script can read it
+and open the port); with ``--tcp`` the second is the ``socket://HOST:PORT`` URL. The server runs
+in real time (``--speed`` F times faster) until SIGINT or SIGTERM and then exits 0. Every option
+has the name of the corresponding ``sim://`` URL option (``docs/simulator.md``); bad input of any
+kind is one line ``eccbridge: error: ...`` and exit code 2.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import click
+
+from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.errors import UsageError
+
+
+def _parse_tcp(text: str) -> tuple[str, int]:
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = "127.0.0.1", text
+    try:
+        number = int(port)
+    except ValueError:
+        raise UsageError(f"--tcp wants HOST:PORT or PORT, got {text!r}") from None
+    if not 0 <= number <= 65535:
+        raise UsageError(f"--tcp port must be in 0..65535, got {number}")
+    return host or "127.0.0.1", number
+
+
+# (option, URL name, metavar, help)
+_VALUE_OPTIONS = (
+    ("--speed", "speed", "F", "Run F times faster than real time [1]."),
+    ("--baud", "baud", "B", "Line rate the virtual firmware was built for [115200]."),
+    ("--reset-delay", "reset_delay_s", "S", "Reboot when a client opens the port, silent S s."),
+    ("--corrupt-rate", "corrupt_rate", "P", "Corrupt each byte with probability P."),
+    ("--drop-rate", "drop_rate", "P", "Lose each byte with probability P."),
+    ("--latency", "latency_s", "S", "Delay every byte by S seconds, each way."),
+    ("--disconnect-after", "disconnect_after_s", "S", "Pull the cable after S seconds."),
+    ("--rx-drain-ms", "rx_drain_ms", "MS", "Empty the 64-byte receive buffer only every MS."),
+    ("--fault-dir", "fault_dir", "DIR", "Corrupt/drop: both, to_device or to_host [both]."),
+    ("--seed", "seed", "N", "Seed of the fault generator [0]."),
+)
+
+
+def _options(func: Any) -> Any:
+    for opt, name, metavar, help_text in reversed(_VALUE_OPTIONS):
+        func = click.option(opt, name, type=str, default=None, metavar=metavar, help=help_text)(
+            func
+        )
+    return func
+
+
+@click.command(cls=OneLineCommand)
+@click.option(
+    "--tcp",
+    "tcp",
+    default=None,
+    metavar="[HOST:]PORT",
+    help="Also serve on TCP (host 127.0.0.1 unless given; port 0 picks one).",
+)
+@click.option(
+    "--mu", type=str, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
+)
+@click.option(
+    "--param",
+    "overrides",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="Override one model parameter (repeatable), e.g. --param w1_m1_kg=0.3.",
+)
+@click.option(
+    "--params",
+    "params_file",
+    default=None,
+    metavar="FILE.toml",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="TOML file of body/wheel-0 parameters, applied before --param.",
+)
+@_options
+@one_line_errors
+def command(
+    tcp: str | None,
+    mu: str | None,
+    overrides: tuple[str, ...],
+    params_file: Path | None,
+    **values: str | None,
+) -> None:
+    """Serve the simulated rig on a pseudo-terminal until interrupted.
+
+    Prints the device path first (then the TCP URL with --tcp). Open it with any serial program,
+    e.g. pyserial or picocom, like the Arduino's port.
+    """
+    from sim_backend.model.params import Params
+    from sim_backend.transports.options import MODEL_NAMES, from_items
+    from sim_backend.transports.server import SimServer
+
+    items: list[tuple[str, str]] = [(k, v) for k, v in values.items() if v is not None]
+    for item in overrides:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise UsageError(f"expected NAME=VALUE, got {item!r}")
+        if name not in MODEL_NAMES:
+            raise UsageError(f"unknown parameter {name!r} (known: {', '.join(MODEL_NAMES)})")
+        items.append((name, text.strip()))
+    if mu is not None:
+        items.append(("mu", mu))
+    base = Params.from_sources(params_file, ())
+    options = from_items(items, allow_lockstep=False, base_params=base)
+    address = _parse_tcp(tcp) if tcp is not None else None
+
+    try:
+        server = SimServer(options, tcp=address)
+    except OSError as exc:
+        raise UsageError(f"cannot serve: {exc.strerror or exc}") from None
+    previous: dict[signal.Signals, Any] = {}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        server.stop()
+
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
+        click.echo(server.path)
+        if server.tcp_address is not None:
+            host, port = server.tcp_address
+            click.echo(f"socket://{host}:{port}")
+        sys.stdout.flush()
+        click.echo(
+            f"eccbridge sim: serving the simulated rig on {server.path} at {options.baud} baud, "
+            f"speed x{options.speed:g} (Ctrl-C to stop)",
+            err=True,
+        )
+        reason = server.serve()
+        if reason == "disconnected":
+            click.echo(
+                f"eccbridge sim: disconnected after {options.faults.disconnect_after_s:g} s "
+                "(fault option)",
+                err=True,
+            )
+    finally:
+        server.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

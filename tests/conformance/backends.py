@@ -1,0 +1,119 @@
+"""The devices the conformance suite can run against, each behind a pyserial-like port.
+
+A backend is a context manager (``start``) that yields a :class:`Backend`: something that opens a
+fresh port to the device and says how time passes there. To add one (the firmware in simavr, a
+real board), write a function like :func:`sim_pty` and add it to :data:`BACKENDS`; the whole
+suite then runs against it. ``ECCBRIDGE_CONFORMANCE_BACKENDS`` (comma-separated names) picks
+which run; ``ECCBRIDGE_CONFORMANCE_PORT=/dev/ttyACM0`` adds a real board on that port.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+SIM_PTY_ARGS = ("--baud", "1000000")
+
+
+@dataclass
+class Backend:
+    """A device under test.
+
+    ``open()`` returns a new open port; ``clock(port)`` the backend's time in seconds (the wall
+    clock, or device time for lockstep); ``shared`` says whether ports share one device (then each
+    test first normalises its state); ``virtual`` whether it is a simulated device (which has
+    GROUND_TRUTH and board id 3).
+    """
+
+    name: str
+    open: Callable[[], Any]
+    clock: Callable[[Any], float]
+    shared: bool
+    virtual: bool
+
+
+def _wall(_port: Any) -> float:
+    return time.monotonic()
+
+
+@contextlib.contextmanager
+def sim_lockstep() -> Iterator[Backend]:
+    """The in-process ``sim://`` URL in lockstep: a fresh device per port, device time."""
+    import sim_backend.transports  # noqa: F401  (registers sim://)
+
+    def open_port() -> Any:
+        return serial.serial_for_url("sim://?lockstep=1", timeout=0.1)
+
+    yield Backend("sim-lockstep", open_port, lambda port: port.link.now_s, False, True)
+
+
+@contextlib.contextmanager
+def sim_pty() -> Iterator[Backend]:
+    """``eccbridge sim`` in a subprocess, real time, reached through its pseudo-terminal."""
+    cmd = [sys.executable, "-c", "from eccbridge.cli import main; main()", "sim", *SIM_PTY_ARGS]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        path = proc.stdout.readline().strip()
+        if not path.startswith("/dev/"):
+            _out, err = proc.communicate(timeout=5)
+            raise RuntimeError(f"eccbridge sim did not print a device path: {path!r} {err!r}")
+
+        def open_port() -> Any:
+            return serial.Serial(path, 1_000_000, timeout=0.1)
+
+        yield Backend("sim-pty", open_port, _wall, True, True)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+@contextlib.contextmanager
+def hardware_port() -> Iterator[Backend]:
+    """A real board (or anything else) on ``ECCBRIDGE_CONFORMANCE_PORT``; waits out its reset."""
+    path = os.environ["ECCBRIDGE_CONFORMANCE_PORT"]
+    baud = int(os.environ.get("ECCBRIDGE_CONFORMANCE_BAUD", "115200"))
+
+    def open_port() -> Any:
+        port = serial.Serial(path, baud, timeout=0.1)
+        time.sleep(float(os.environ.get("ECCBRIDGE_CONFORMANCE_RESET_S", "2.0")))
+        return port
+
+    yield Backend("port", open_port, _wall, True, False)
+
+
+BACKENDS: dict[str, Callable[[], contextlib.AbstractContextManager[Backend]]] = {
+    "sim-lockstep": sim_lockstep,
+    "sim-pty": sim_pty,
+    "port": hardware_port,
+}
+
+
+def selected() -> list[str]:
+    """Backend names to run: the environment's choice, else both simulated ones (and a port)."""
+    env = os.environ.get("ECCBRIDGE_CONFORMANCE_BACKENDS")
+    if env:
+        names = [n.strip() for n in env.split(",") if n.strip()]
+        unknown = [n for n in names if n not in BACKENDS]
+        if unknown:
+            raise ValueError(f"unknown conformance backends {unknown}; known: {list(BACKENDS)}")
+        return names
+    names = ["sim-lockstep", "sim-pty"]
+    if os.environ.get("ECCBRIDGE_CONFORMANCE_PORT"):
+        names.append("port")
+    return names
