@@ -50,5 +50,11 @@ class ModelError(EccbridgeError):
     exit_code = 6
 
 
+class GotoError(EccbridgeError):
+    """A controller did not reach its target in time, or the body does not follow the wheel."""
+
+    exit_code = 7
+
+
 EXIT_INTERRUPTED = 130
 """Exit code after Ctrl-C, as shells report a SIGINT death."""

@@ -16,6 +16,12 @@ from eccbridge import __version__
 # command name -> (module under eccbridge.cli, one-line help shown by --help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("simulate", "Integrate the paper's model offline and write its trajectory."),
+    "sim": ("sim", "Serve the simulated rig on a pseudo-terminal (or TCP)."),
+    "ports": ("ports", "List the serial ports of this machine."),
+    "info": ("info", "Handshake with a rig and print what it reports."),
+    "stop": ("stop", "Stop both wheels of a rig."),
+    "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
+    "goto": ("goto", "Drive the body to a target displacement and stop there."),
 }
 
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import functools
 import sys
 from collections.abc import Callable
-from typing import ParamSpec, TypeVar
+from typing import Any, ParamSpec, TypeVar
 
 import click
 
-from eccbridge.errors import EXIT_INTERRUPTED, EccbridgeError
+from eccbridge.errors import EXIT_INTERRUPTED, EccbridgeError, UsageError
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -35,3 +35,24 @@ def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
         raise AssertionError("unreachable")
 
     return wrapper
+
+
+class OneLineCommand(click.Command):
+    """A click command whose option errors (text for a number...) are one line and exit 2.
+
+    click's own report is three lines (usage, hint, error); every other failure of a command is
+    one ``eccbridge: error:`` line, so bad options are too.
+    """
+
+    def make_context(
+        self,
+        info_name: str | None,
+        args: list[str],
+        parent: click.Context | None = None,
+        **extra: Any,
+    ) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except click.UsageError as exc:
+            fail(exc.format_message().replace("\n", " "), UsageError.exit_code)
+            raise AssertionError("unreachable") from None

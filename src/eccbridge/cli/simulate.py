@@ -17,7 +17,7 @@ from typing import Any, TextIO
 
 import click
 
-from eccbridge.cli.common import fail, one_line_errors
+from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -33,21 +33,6 @@ CSV_COLUMNS = (
 )
 
 
-class _OneLineCommand(click.Command):
-    """A click command whose own parsing errors (bad option values) are one line, exit 2."""
-
-    def make_context(
-        self,
-        info_name: str | None,
-        args: list[str],
-        parent: click.Context | None = None,
-        **extra: Any,
-    ) -> click.Context:
-        try:
-            return super().make_context(info_name, args, parent=parent, **extra)
-        except click.UsageError as exc:
-            fail(exc.format_message().replace("\n", " "), 2)
-            raise AssertionError("unreachable") from exc
 
 
 def _positive_finite(name: str, value: float) -> float:
@@ -56,7 +41,7 @@ def _positive_finite(name: str, value: float) -> float:
     return value
 
 
-@click.command(cls=_OneLineCommand)
+@click.command(cls=OneLineCommand)
 @click.option(
     "--duration",
     "duration_s",

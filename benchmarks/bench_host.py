@@ -1,0 +1,110 @@
+"""Host benchmark: command round trip through a pseudo-terminal, and host CPU at 1 kHz telemetry.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_host.py
+
+1. **Round trip**: ``eccbridge sim --baud 1000000`` in a subprocess; the rig client sends
+   ``HEARTBEAT`` commands (stop and wait, through :meth:`Rig.command`) and times each until its
+   ACK. Baseline in the same run: the raw round trip of the same frame written and its ACK read
+   with bare pyserial calls, no client. Goal: median under 2 ms.
+2. **CPU share**: 1000 Hz telemetry (the simulated firmware at 1 Mbaud grants it) received for
+   ``SECONDS`` s; the host process's CPU time (``time.process_time``, all its threads) over the
+   wall time. Goal: under 10 % of one core. Baseline: the same with telemetry off (the idle
+   reader and heartbeats).
+"""
+
+from __future__ import annotations
+
+import signal
+import statistics
+import subprocess
+import sys
+import time
+
+import serial
+
+from eccbridge import protocol as p
+from eccbridge.rig import Rig
+
+SECONDS = 5.0
+N_ROUND_TRIPS = 500
+
+
+def _percentile(xs: list[float], q: float) -> float:
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(q * len(s)))]
+
+
+def raw_round_trips(path: str, n: int) -> list[float]:
+    """Bare pyserial: write HEARTBEAT, block until its ACK decodes (after a HELLO)."""
+    port = serial.Serial(path, 1_000_000, timeout=0.5)
+    dec = p.StreamDecoder()
+    out: list[float] = []
+    try:
+        port.write(b"\0" + p.encode(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH), 1))
+        time.sleep(0.2)
+        port.reset_input_buffer()
+        for i in range(n):
+            seq = 100 + i
+            t0 = time.perf_counter()
+            port.write(p.encode(p.Heartbeat(), seq))
+            done = False
+            while not done:
+                for f in dec.feed(port.read(max(1, port.in_waiting))):
+                    done = done or (isinstance(f.msg, p.Ack) and f.msg.cmd_seq == seq)
+            out.append(time.perf_counter() - t0)
+    finally:
+        port.close()
+    return out
+
+
+def client_round_trips(rig: Rig, n: int) -> list[float]:
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        rig.command(p.Heartbeat())
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def cpu_share(rig: Rig, rate_hz: int, seconds: float) -> tuple[float, int, int]:
+    """(CPU share of one core, granted rate, telemetry frames received)."""
+    granted = rig.set_telemetry(rate_hz) if rate_hz else rig.set_telemetry(0)
+    before = rig.stats.telemetry
+    c0, w0 = time.process_time(), time.perf_counter()
+    time.sleep(seconds)
+    c1, w1 = time.process_time(), time.perf_counter()
+    return (c1 - c0) / (w1 - w0), granted, rig.stats.telemetry - before
+
+
+def main() -> None:
+    cmd = [sys.executable, "-c", "from eccbridge.cli import main; main()", "sim", "--baud",
+           "1000000"]  # fmt: skip
+    server = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    try:
+        assert server.stdout is not None
+        path = server.stdout.readline().strip()
+        raw = raw_round_trips(path, N_ROUND_TRIPS)
+        with Rig.open(path, 1_000_000, reset_wait_s=0) as rig:
+            ours = client_round_trips(rig, N_ROUND_TRIPS)
+            idle, _, _ = cpu_share(rig, 0, SECONDS)
+            busy, granted, frames = cpu_share(rig, 1000, SECONDS)
+            lost = rig.stats.telemetry_lost
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=10)
+    rm, cm = statistics.median(raw), statistics.median(ours)
+    print(f"round trip, raw pyserial : median {rm * 1e3:.3f} ms, p99 "
+          f"{_percentile(raw, 0.99) * 1e3:.3f} ms")  # fmt: skip
+    p99 = _percentile(ours, 0.99) * 1e3
+    print(f"round trip, rig client   : median {cm * 1e3:.3f} ms, p99 {p99:.3f} ms "
+          f"(x{cm / rm:.2f} of raw; goal median < 2 ms)")  # fmt: skip
+    print(f"cpu, telemetry off       : {idle * 100:.1f} % of one core")
+    print(f"cpu, telemetry {granted} Hz  : {busy * 100:.1f} % of one core "
+          f"({frames / SECONDS:.0f} frames/s received, {lost} lost; goal < 10 %; "
+          f"x{busy / max(idle, 1e-6):.1f} of idle)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+"""Options and helpers shared by the commands that talk to a rig (info, stop, run, goto)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import click
+
+from eccbridge.rig import DEFAULT_BAUD, Rig
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+PORT_HELP = "Device path (/dev/ttyACM0) or pyserial URL (sim://?mu=0.3, socket://HOST:PORT)."
+
+
+def baud_option(func: F) -> F:
+    """``--baud``: the line rate of a real port (URLs set their own)."""
+    return click.option(
+        "--baud", type=click.IntRange(1, 4_000_000), default=DEFAULT_BAUD, show_default=True,
+        help="Baud rate of a device path.",
+    )(func)  # fmt: skip
+
+
+def connect_options(func: F) -> F:
+    """``--connect-timeout`` and ``--reset-wait``."""
+    func = click.option(
+        "--connect-timeout", "connect_timeout_s", type=click.FloatRange(0.1, 600), default=5.0,
+        show_default=True, help="Seconds to keep trying HELLO before giving up.",
+    )(func)  # fmt: skip
+    return click.option(
+        "--reset-wait", "reset_wait_s", type=click.FloatRange(0, 60), default=None,
+        help="Seconds the board stays silent after the port opens (default 1.7 for device paths, "
+        "0 for URLs; an EVENT(BOOT) ends it early).",
+    )(func)  # fmt: skip
+
+
+def open_rig(
+    port: str,
+    baud: int,
+    connect_timeout_s: float,
+    reset_wait_s: float | None,
+    **kwargs: Any,
+) -> Rig:
+    """Open the rig with the command line's settings."""
+    return Rig.open(
+        port, baud, connect_timeout_s=connect_timeout_s, reset_wait_s=reset_wait_s, **kwargs
+    )

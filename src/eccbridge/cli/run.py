@@ -1,0 +1,168 @@
+"""``eccbridge run``: run a wheel-speed profile on a rig, record it, summarise it.
+
+The profile runs on the device (host latency does not shape the motion); the host switches the
+segments of sequences, records every telemetry row to the CSV as it arrives (flushed at least
+every 0.1 s), shows a progress bar on standard error and prints a summary on standard output.
+The wheels are stopped on every way out: the end, an error, Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import click
+from click._termui_impl import ProgressBar
+
+from eccbridge import profiles
+from eccbridge import protocol as p
+from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.errors import UsageError
+from eccbridge.recording import CsvWriter
+from eccbridge.rig import Rig, Sample
+
+RPM = 60.0 / (2.0 * math.pi)
+
+
+@dataclass
+class RunSummary:
+    """A listener accumulating what the summary reports."""
+
+    first: Sample | None = None
+    last: Sample | None = None
+    first_truth: p.GroundTruth | None = None
+    last_truth: p.GroundTruth | None = None
+    rows: int = 0
+
+    def __call__(self, sample: Sample) -> None:
+        if self.first is None:
+            self.first = sample
+        self.last = sample
+        if sample.truth is not None:
+            if self.first_truth is None:
+                self.first_truth = sample.truth
+            self.last_truth = sample.truth
+        self.rows += 1
+
+    def lines(self, rig: Rig, profile: profiles.Profile, csv: CsvWriter | None) -> list[str]:
+        """The summary, one fact per line."""
+        out = [f"profile: {profile.name} ({profile.inline()})"]
+        assert rig.info is not None
+        cpr = rig.info.counts_per_rev
+        if self.first is not None and self.last is not None:
+            span = self.last.t_s - self.first.t_s
+            a, b = self.first.telemetry, self.last.telemetry
+            revs = ((b.enc0 - a.enc0) / cpr, (b.enc1 - a.enc1) / cpr)
+            out.append(f"duration: {span:.2f} s of device time")
+            out.append(f"revolutions: w0 {revs[0]:+.2f}, w1 {revs[1]:+.2f}")
+            if span > 0:
+                w = [2 * math.pi * r / span for r in revs]
+                out.append(
+                    f"mean wheel speed: w0 {w[0]:+.2f} rad/s ({w[0] * RPM:+.0f} rpm), "
+                    f"w1 {w[1]:+.2f} rad/s ({w[1] * RPM:+.0f} rpm)"
+                )
+        else:
+            out.append("no telemetry received")
+        if self.first_truth is not None and self.last_truth is not None:
+            g0, g1 = self.first_truth, self.last_truth
+            out.append(
+                f"displacement: x {g1.x_m - g0.x_m:+.4f} m, y {g1.y_m - g0.y_m:+.4f} m, "
+                f"theta {math.degrees(g1.theta_rad - g0.theta_rad):+.2f} deg (ground truth)"
+            )
+        else:
+            out.append("displacement: unknown (no pose source)")
+        st = rig.stats
+        causes = ", ".join(f"{k} {v}" for k, v in sorted(st.dropped.items()))
+        out.append(
+            f"frames: {st.frames_ok} received, telemetry {st.telemetry}, "
+            f"telemetry lost {st.telemetry_lost}"
+        )
+        out.append(
+            f"errors: {st.dropped_total} bad frames dropped ({causes}), "
+            f"{st.retransmits} retransmits, {st.host_timeouts} host timeouts, "
+            f"{st.reconnects} reconnects"
+        )
+        if csv is not None:
+            out.append(f"csv: {csv.path} ({csv.rows} rows)")
+        return out
+
+
+@click.command(cls=OneLineCommand, help=f"Run a wheel-speed profile on the rig. PORT: {PORT_HELP}")
+@click.option("--port", required=True, help="The rig: device path or URL.")
+@click.option(
+    "--profile",
+    "profile_spec",
+    required=True,
+    help="A profile TOML file (examples/profiles/forth.toml) or an inline profile "
+    "(w0=duty:1.0@8s, w0=speed.phase:13.1:3@11rev; see docs/host.md).",
+)
+@click.option(
+    "--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
+    help="Stop after S seconds even if the profile goes on.",
+)  # fmt: skip
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write every telemetry row to this CSV file.")  # fmt: skip
+@click.option("--rate", "rate_hz", type=click.IntRange(1, 10_000), default=100, show_default=True,
+              help="Telemetry rate asked for (the device may grant less).")  # fmt: skip
+@click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+@baud_option
+@connect_options
+@one_line_errors
+def command(
+    port: str,
+    profile_spec: str,
+    duration_s: float | None,
+    csv_path: Path | None,
+    rate_hz: int,
+    reconnect: bool,
+    no_progress: bool,
+    baud: int,
+    connect_timeout_s: float,
+    reset_wait_s: float | None,
+) -> None:
+    """Open, upload, run, record, stop, summarise."""
+    profile = profiles.load(profile_spec)
+    summary = RunSummary()
+    csv: CsvWriter | None = None
+    with open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig:
+        assert rig.info is not None
+        truth = rig.info.has(p.Capability.GROUND_TRUTH)
+        if csv_path is not None:
+            try:
+                csv = CsvWriter(csv_path, truth=truth)
+            except OSError as exc:
+                raise UsageError(f"cannot write {csv_path}: {exc.strerror or exc}") from None
+        try:
+            if csv is not None:
+                rig.add_listener(csv)
+            rig.add_listener(summary)
+            rig.reset_encoders()  # the wheels hang still: angle 0 is the paper's phi = 0
+            rig.set_telemetry(rate_hz, ground_truth=truth)
+            progress: ProgressBar[int] = click.progressbar(
+                length=1000,
+                label=f"{profile.name} on {port}",
+                file=sys.stderr,
+                show_eta=True,
+                hidden=no_progress,
+            )
+            with progress as bar:
+                done = [0]
+
+                def on_progress(pr: profiles.ProfileProgress) -> None:
+                    step = int(pr.fraction * 1000) - done[0]
+                    if step > 0:
+                        bar.update(step)
+                        done[0] += step
+
+                profiles.run_profile(rig, profile, duration_s=duration_s, on_progress=on_progress)
+            rig.remove_listener(summary)
+        finally:
+            if csv is not None:
+                rig.remove_listener(csv)
+                csv.close()
+        for line in summary.lines(rig, profile, csv):
+            click.echo(line)

@@ -1,0 +1,70 @@
+"""The CSV listener: one row per telemetry sample, written as it comes.
+
+The file is line-buffered and flushed at least every ``flush_s`` seconds of wall time (default
+0.1 s), so a crash or a pulled cable loses at most the rows of the last tenth of a second, and a
+``tail -f`` sees the run live. Values are written from the decoded frames only (a frame that
+failed its CRC never reaches here), and non-finite floats are written as ``nan``, never as a
+corrupt number.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import TextIO
+
+from eccbridge.rig.samples import Sample
+
+BASE_COLUMNS = (
+    "t_s", "seq", "enc0", "enc1", "w0_rad_s", "w1_rad_s", "sp0_rad_s", "sp1_rad_s",
+    "duty0", "duty1", "flags", "mode0", "mode1",
+)  # fmt: skip
+TRUTH_COLUMNS = ("x_m", "y_m", "theta_rad")
+
+
+def _f(x: float) -> str:
+    return f"{x:.6g}" if math.isfinite(x) else "nan"
+
+
+class CsvWriter:
+    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns)."""
+
+    def __init__(self, path: Path, *, truth: bool = False, flush_s: float = 0.1) -> None:
+        self.path = path
+        self.truth = truth
+        self.flush_s = flush_s
+        self.rows = 0
+        self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
+        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
+        self._file.write(",".join(columns) + "\n")
+        self._last_flush = time.monotonic()
+
+    def __call__(self, sample: Sample) -> None:
+        t = sample.telemetry
+        row = (
+            f"{sample.t_s:.6f},{sample.seq},{t.enc0},{t.enc1},{_f(t.w0_rad_s)},{_f(t.w1_rad_s)},"
+            f"{_f(t.sp0_rad_s)},{_f(t.sp1_rad_s)},{sample.duty0:.5f},{sample.duty1:.5f},"
+            f"{t.flags},{t.mode0},{t.mode1}"
+        )
+        if self.truth:
+            g = sample.truth
+            row += ",nan,nan,nan" if g is None else f",{_f(g.x_m)},{_f(g.y_m)},{_f(g.theta_rad)}"
+        self._file.write(row + "\n")  # line-buffered: reaches the OS at once
+        self.rows += 1
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_s:
+            self._file.flush()
+            self._last_flush = now
+
+    def close(self) -> None:
+        """Flush and close (idempotent)."""
+        if not self._file.closed:
+            self._file.flush()
+            self._file.close()
+
+    def __enter__(self) -> CsvWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
