@@ -18,10 +18,9 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from eccbridge.errors import UsageError
+from sim_backend.model.params import FieldSpec, validate_fields
 
-# name -> (unit, description, lower bound, bound allowed)
-_SPEC: dict[str, tuple[str, str, float, bool]] = {
+_SPEC: FieldSpec = {
     "w1_m1_kg": ("kg", "wheel 1: mass of the transversal eccentric", 0.0, False),
     "w1_a_m": ("m", "wheel 1: eccentricity (Table 1: 2.5 cm)", 0.0, False),
     "w1_M0_n_m": ("N*m", "wheel 1: motor stall torque at full duty", 0.0, True),
@@ -41,14 +40,7 @@ class AxleParams:
     w1_g_m_s2: float = 9.8
 
     def __post_init__(self) -> None:
-        for name, (unit, _desc, low, inclusive) in _SPEC.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise UsageError(f"parameter {name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value < low or (value == low and not inclusive):
-                rel = ">=" if inclusive else ">"
-                raise UsageError(f"parameter {name} must be {rel} {low:g} {unit}, got {value!r}")
-            object.__setattr__(self, name, float(value))
+        validate_fields(self, _SPEC)
 
     @staticmethod
     def names() -> tuple[str, ...]:

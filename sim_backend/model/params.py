@@ -17,8 +17,11 @@ from pathlib import Path
 
 from eccbridge.errors import UsageError
 
-# name -> (unit, description, lower bound, whether the bound itself is allowed)
-_SPEC: dict[str, tuple[str, str, float, bool]] = {
+FieldSpec = dict[str, tuple[str, str, float, bool]]
+"""name -> (unit, description, lower bound, whether the bound itself is allowed)."""
+
+
+_SPEC: FieldSpec = {
     "m_kg": ("kg", "mass of the case without the eccentric", 0.0, False),
     "m1_kg": ("kg", "mass of the eccentric (point mass of the pendulum)", 0.0, False),
     "a_m": ("m", "eccentricity: reduced length of the pendulum", 0.0, False),
@@ -27,6 +30,26 @@ _SPEC: dict[str, tuple[str, str, float, bool]] = {
     "M0_n_m": ("N*m", "motor stall torque at full duty, eq. (4)", 0.0, True),
     "k_n_m_s": ("N*m*s/rad", "motor torque loss per unit speed, eq. (4)", 0.0, True),
 }
+
+
+def validate_fields(instance: object, spec: FieldSpec) -> None:
+    """Check a frozen parameter dataclass against ``spec`` and normalise its numbers to float.
+
+    Shared by every parameter set of the simulated rig, so that a bad value reads the same
+    whichever set it belongs to.
+    """
+    for name, (unit, _desc, low, inclusive) in spec.items():
+        value = getattr(instance, name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise UsageError(f"parameter {name} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise UsageError(f"parameter {name} must be finite, got {value}")
+        if value < low or (value == low and not inclusive):
+            rel = ">=" if inclusive else ">"
+            unit_text = "" if unit == "-" else f" {unit}"
+            raise UsageError(f"parameter {name} must be {rel} {low:g}{unit_text}, got {value:g}")
+        # Normalise ints from TOML or callers so that arithmetic and repr stay float.
+        object.__setattr__(instance, name, float(value))
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,20 +69,7 @@ class Params:
     k_n_m_s: float = 0.020
 
     def __post_init__(self) -> None:
-        for name, (unit, _desc, low, inclusive) in _SPEC.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise UsageError(f"parameter {name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise UsageError(f"parameter {name} must be finite, got {value}")
-            if value < low or (value == low and not inclusive):
-                rel = ">=" if inclusive else ">"
-                unit_text = "" if unit == "-" else f" {unit}"
-                raise UsageError(
-                    f"parameter {name} must be {rel} {low:g}{unit_text}, got {value:g}"
-                )
-            # Normalise ints from TOML or callers so that arithmetic and repr stay float.
-            object.__setattr__(self, name, float(value))
+        validate_fields(self, _SPEC)
 
     @staticmethod
     def names() -> tuple[str, ...]:
