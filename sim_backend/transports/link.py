@@ -196,10 +196,13 @@ class SimLink:
         self.to_host.clear()
         self._boot_tick = self.ticks + math.ceil(self.reset_delay_s / self.tick_s - 1e-9)
 
-    def host_write(self, data: bytes) -> None:
-        """The host transmits ``data`` now (link time); it reaches the device at the line's pace."""
+    def host_write(self, data: bytes, at_s: float | None = None) -> None:
+        """The host transmits ``data`` at link time ``at_s`` (default: now); it reaches the device
+        at the line's pace. A real-time driver passes the wall clock's link time, which lies
+        within the tick being run."""
         self._check()
-        self.to_device.send(self.injector.mangle(bytes(data), Direction.TO_DEVICE), self.now_s)
+        t_s = self.now_s if at_s is None else at_s
+        self.to_device.send(self.injector.mangle(bytes(data), Direction.TO_DEVICE), t_s)
 
     def advance(self, n_ticks: int = 1) -> None:
         """Run ``n_ticks`` ticks: deliver arrived bytes, step the device, queue its output."""
@@ -294,18 +297,30 @@ class RealTimeDriver:
         return self.t0 + link_s / self.speed
 
     def catch_up(self) -> int:
-        """Run every tick that is due by now; returns how many ran."""
+        """Run every tick that has started by now; returns how many ran.
+
+        A tick runs at its start, as the firmware's does: it reads what has arrived, answers, and
+        sets the motors for the period ahead. So a command is answered at the first tick after
+        its last byte arrives, not one tick later.
+        """
         before = self.clock()
-        n = self.link.advance_to(self.link_time(before))
+        n = self.link.advance_to(self.link_time(before) + self.link.tick_s)
         if n:
             lag = self.clock() - self.wall_time(self.link.now_s)
             self.max_lag_s = max(self.max_lag_s, lag)
         return n
 
     def next_wake(self, period_s: float) -> float:
-        """Wall-clock time of the next useful wake-up: a byte arriving or the next batch."""
+        """Wall-clock time of the next useful wake-up: a byte arriving or the next batch.
+
+        While host bytes are on their way to the device, the next tick is the useful wake-up
+        (the device answers on a tick), so a command's round trip is not stretched to the batch
+        period.
+        """
         wake = self.clock() + period_s
         nxt = self.link.next_host_arrival_s()
         if nxt is not None:
             wake = min(wake, self.wall_time(nxt))
+        if self.link.to_device.pending:
+            wake = min(wake, self.wall_time(self.link.now_s))
         return wake

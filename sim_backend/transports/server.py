@@ -130,7 +130,7 @@ class SimServer:
             driver.catch_up()
             if link.disconnected:
                 return "disconnected"
-            out = link.to_host.take(link.now_s)
+            out = link.to_host.take(driver.link_time(self.clock()))
             endpoints = [self._pty] if self._client is None else [self._pty, self._client]
             for ep in endpoints:
                 if out:
@@ -158,7 +158,7 @@ class SimServer:
     def _host_bytes(self, data: bytes) -> None:
         if data:
             self.driver.catch_up()
-            self.link.host_write(data)
+            self.link.host_write(data, at_s=self.driver.link_time(self.clock()))
 
     def _read_pty(self) -> None:
         try:
