@@ -21,7 +21,7 @@ from sim_backend.device.axle import AxleParams
 from sim_backend.device.core import DeviceConfig, VirtualDevice
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Params
-from sim_backend.transports.link import SimLink
+from sim_backend.transports.link import DeviceCore, SimLink
 
 _T = TypeVar("_T")
 
@@ -65,6 +65,7 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "rx_drain_ms": (_float, "0", "main loop empties the 64-byte receive buffer only this often"),
     "fault_dir": (_choice, "both", "where corruption and drops apply: both, to_device, to_host"),
     "seed": (_int, "0", "seed of the fault generator (runs replay exactly)"),
+    "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
 }
 
 MODEL_NAMES: tuple[str, ...] = Params.names() + AxleParams.names()
@@ -81,6 +82,8 @@ class SimOptions:
     lockstep: bool = False
     reset_delay_s: float = 0.0
     faults: FaultConfig = field(default_factory=FaultConfig)
+    firmware: str | None = None
+    """Path of a firmware ELF: the real sketch in simavr (:mod:`sim_backend.avr`)."""
 
     def __post_init__(self) -> None:
         if self.baud <= 0 or self.baud > 4_000_000:
@@ -90,8 +93,13 @@ class SimOptions:
         if not (math.isfinite(self.reset_delay_s) and self.reset_delay_s >= 0.0):
             raise UsageError(f"reset_delay_s must be >= 0, got {self.reset_delay_s}")
 
-    def device_factory(self, *, measure_loop: bool = False) -> Callable[[], VirtualDevice]:
-        """A function building a fresh virtual device (at boot, or after a reset)."""
+    def device_factory(self, *, measure_loop: bool = False) -> Callable[[], DeviceCore]:
+        """A function building a fresh device (at boot, or after a reset)."""
+        if self.firmware is not None:
+            from sim_backend.avr.device import FirmwareDevice
+
+            elf, params, axle = self.firmware, self.params, self.axle
+            return lambda: FirmwareDevice(elf, params, axle)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
@@ -168,6 +176,7 @@ def from_items(
         lockstep=value("lockstep", _bool, False),
         reset_delay_s=value("reset_delay_s", _float, 0.0),
         faults=faults,
+        firmware=value("firmware", str, None) or None,
     )
 
 

@@ -3,14 +3,17 @@
 A backend is a context manager (``start``) that yields a :class:`Backend`: something that opens a
 fresh port to the device and says how time passes there. To add one (the firmware in simavr, a
 real board), write a function like :func:`sim_pty` and add it to :data:`BACKENDS`; the whole
-suite then runs against it. ``ECCBRIDGE_CONFORMANCE_BACKENDS`` (comma-separated names) picks
+suite then runs against it. ``firmware`` is the real sketch in simavr
+(docs/firmware-in-the-loop.md). ``ECCBRIDGE_CONFORMANCE_BACKENDS`` (comma-separated names) picks
 which run; ``ECCBRIDGE_CONFORMANCE_PORT=/dev/ttyACM0`` adds a real board on that port.
 """
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -97,15 +100,71 @@ def hardware_port() -> Iterator[Backend]:
     yield Backend("port", open_port, _wall, True, False)
 
 
+_FIRMWARE_ELF: dict[str, str] = {}
+
+
+def firmware_elf() -> str:
+    """The Uno firmware ELF for the ``firmware`` backend, built once per process.
+
+    ``ECCBRIDGE_FIRMWARE_ELF`` names a prebuilt one; otherwise ``make -C firmware/arduino`` builds
+    it into a temporary directory. Missing tools (avr-gcc, gcc, libsimavr-dev) skip the tests with
+    the reason, or fail them with ``ECCBRIDGE_REQUIRE_FIRMWARE_TOOLS=1`` (CI).
+    """
+    if "elf" not in _FIRMWARE_ELF:
+        import tempfile
+        from pathlib import Path
+
+        import pytest
+
+        from sim_backend.avr import build
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from toolcheck import REQUIRE_ENV, tools_required
+
+        missing = build.missing_tools() + [
+            t for t in build.FIRMWARE_TOOLS if shutil.which(t) is None
+        ]
+        if missing:
+            reason = "firmware in simavr: missing " + ", ".join(missing)
+            if tools_required():
+                pytest.fail(f"{reason} and {REQUIRE_ENV}=1", pytrace=False)
+            print(f"skipping: {reason}", file=sys.stderr)
+            pytest.skip(reason)
+        env = os.environ.get("ECCBRIDGE_FIRMWARE_ELF")
+        if env:
+            _FIRMWARE_ELF["elf"] = env
+        else:
+            out = Path(tempfile.mkdtemp(prefix="eccbridge-fw-"))
+            atexit.register(shutil.rmtree, out, ignore_errors=True)
+            _FIRMWARE_ELF["elf"] = str(build.build_firmware(out))
+        build.library_path()
+    return _FIRMWARE_ELF["elf"]
+
+
+@contextlib.contextmanager
+def firmware() -> Iterator[Backend]:
+    """The real firmware (Uno ELF) in simavr behind ``sim://?firmware=...&lockstep=1``."""
+    import sim_backend.transports  # noqa: F401  (registers sim://)
+
+    url = f"sim://?firmware={firmware_elf()}&lockstep=1"
+
+    def open_port() -> Any:
+        return serial.serial_for_url(url, timeout=0.1)
+
+    yield Backend("firmware", open_port, lambda port: port.link.now_s, False, False)
+
+
 BACKENDS: dict[str, Callable[[], contextlib.AbstractContextManager[Backend]]] = {
     "sim-lockstep": sim_lockstep,
     "sim-pty": sim_pty,
     "port": hardware_port,
+    "firmware": firmware,
 }
 
 
 def selected() -> list[str]:
-    """Backend names to run: the environment's choice, else both simulated ones (and a port)."""
+    """Backend names to run: the environment's choice, else the simulated ones and the firmware in
+    simavr (and a port)."""
     env = os.environ.get("ECCBRIDGE_CONFORMANCE_BACKENDS")
     if env:
         names = [n.strip() for n in env.split(",") if n.strip()]
@@ -113,7 +172,7 @@ def selected() -> list[str]:
         if unknown:
             raise ValueError(f"unknown conformance backends {unknown}; known: {list(BACKENDS)}")
         return names
-    names = ["sim-lockstep", "sim-pty"]
+    names = ["sim-lockstep", "sim-pty", "firmware"]
     if os.environ.get("ECCBRIDGE_CONFORMANCE_PORT"):
         names.append("port")
     return names

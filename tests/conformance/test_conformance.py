@@ -312,16 +312,21 @@ def test_telemetry_rate_granted(client: RawClient, rate: int) -> None:
     assert granted <= cap
 
 
-def test_telemetry_is_continuous_at_the_granted_rate(client: RawClient) -> None:
+def test_telemetry_is_continuous_at_the_granted_rate(client: RawClient, backend: Backend) -> None:
     hello = client.hello()
     granted = client.ack(p.SetTelemetry(100, 0)).value
     frames = client.messages(p.Telemetry, 2.0, 30)
     assert len(frames) == 30
     n = hello.control_rate_hz // granted
     period_us = n * 1_000_000 // hello.control_rate_hz
+    # A board's t_us is micros() when the tick started (4 us steps, plus the main loop's jitter
+    # around the fixed grid); a simulated device's is the grid itself.
+    jitter_us = 0 if backend.virtual else 500
     for a, b in itertools.pairwise(frames):
         assert b.tel_seq == a.tel_seq + 1
-        assert (b.t_us - a.t_us) & 0xFFFFFFFF == period_us
+        assert abs(((b.t_us - a.t_us) & 0xFFFFFFFF) - period_us) <= 2 * jitter_us
+    span = (frames[-1].t_us - frames[0].t_us) & 0xFFFFFFFF
+    assert abs(span - 29 * period_us) <= 2 * jitter_us  # on a grid: no drift
 
 
 def test_telemetry_stops_at_rate_zero(client: RawClient) -> None:

@@ -46,6 +46,7 @@ _VALUE_OPTIONS = (
     ("--rx-drain-ms", "rx_drain_ms", "MS", "Empty the 64-byte receive buffer only every MS."),
     ("--fault-dir", "fault_dir", "DIR", "Corrupt/drop: both, to_device or to_host [both]."),
     ("--seed", "seed", "N", "Seed of the fault generator [0]."),
+    ("--firmware", "firmware", "PATH.elf", "Run this firmware ELF in simavr (lockstep physics)."),
 )
 
 

@@ -1,0 +1,130 @@
+"""The real firmware as a device core: simavr runs the ELF, Python runs the paper's physics.
+
+:class:`FirmwareDevice` has the interface of :class:`~sim_backend.device.core.VirtualDevice`
+(``tick_s``, ``feed``, ``step``, ``drain``), so :class:`~sim_backend.transports.link.SimLink` and
+every transport serve it unchanged. One :meth:`step` is one slice of ``tick_s`` (1 ms = 16000
+cycles): the physics (the same :class:`~sim_backend.model.line.LineRig` and
+:class:`~sim_backend.device.axle.AxleWheel` as the virtual device) advances over the slice with
+the duty the H-bridges applied during the previous slice, the encoder edges of that motion are
+spread over the slice, and then the AVR runs exactly to the slice's end. Time is the AVR's cycle
+count: a slow host only makes the run slower, never different.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from eccbridge.errors import ModelError, UsageError
+from sim_backend.device import firmware as fw
+from sim_backend.device.axle import AxleParams, AxleWheel
+from sim_backend.model.encoder import Encoder
+from sim_backend.model.line import LineRig, RigState
+from sim_backend.model.params import Params
+
+from .harness import Avr
+
+log = logging.getLogger(__name__)
+
+
+EM_AVR = 83
+EF_AVR_ARCH_AVR5 = 5  # the ATmega328P's architecture (the Mega 2560's is avr6)
+
+
+def check_uno_elf(path: Path) -> None:
+    """Refuse anything but an AVR ELF for the avr5 architecture (the Uno's ATmega328P).
+
+    Arduino ELFs carry no ``.mmcu`` section, so the harness cannot tell a Mega build from an Uno
+    build by itself; the ELF header's machine and architecture flags can.
+    """
+    head = path.read_bytes()[:52]
+    if len(head) < 52 or head[:4] != b"\x7fELF" or head[4] != 1 or head[5] != 1:
+        raise UsageError(f"not a 32-bit little-endian ELF file: {path}")
+    machine = int.from_bytes(head[18:20], "little")
+    flags = int.from_bytes(head[36:40], "little")
+    if machine != EM_AVR or flags & 0x7F != EF_AVR_ARCH_AVR5:
+        raise UsageError(
+            f"{path}: not an ATmega328P (Uno, avr5) firmware; only the Uno runs in simavr here"
+        )
+
+
+class FirmwareDevice:
+    """The sketch on an emulated Uno, its motors, encoders and body simulated in Python."""
+
+    def __init__(
+        self,
+        elf: str | Path,
+        params: Params | None = None,
+        axle: AxleParams | None = None,
+        *,
+        tick_s: float = 1.0 / fw.CONTROL_RATE_HZ,
+        initial: RigState | None = None,
+    ) -> None:
+        path = Path(elf)
+        if not path.is_file():
+            raise UsageError(f"firmware ELF not found: {path}")
+        check_uno_elf(path)
+        self.avr = Avr(path)
+        self.params = params or Params()
+        self.rig = LineRig(self.params, initial or RigState())
+        self.axle = AxleWheel(axle or AxleParams())
+        self.encoder = Encoder(fw.ENCODER_CPR)
+        self._tick_s = tick_s
+        self._slice = round(tick_s * self.avr.frequency)
+        if self._slice <= 0:
+            raise UsageError(f"tick_s too small: {tick_s}")
+        self.motor_duty = (0.0, 0.0)
+        """Mean signed duty of each H-bridge over the last slice (what the physics uses next)."""
+        self.model_error: str | None = None
+        self.ticks = 0
+        self._pending = b""
+
+    @property
+    def tick_s(self) -> float:
+        """Device time per slice."""
+        return self._tick_s
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        """Encoder counts of the simulated wheels now (what the firmware has been shown)."""
+        return (
+            self.encoder.counts(self.rig.state.phi_rad),
+            self.encoder.counts(self.axle.phi_rad),
+        )
+
+    def feed(self, data: bytes) -> None:
+        """Bytes that reached the UART's pin; the harness clocks them in at the line rate."""
+        self._pending += data
+        self._push()
+
+    def _push(self) -> None:
+        if self._pending:
+            n = self.avr.uart_push(self._pending)
+            self._pending = self._pending[n:]
+
+    def step(self) -> None:
+        """Physics over the slice, its encoder edges, then the AVR to the slice's end."""
+        d0, d1 = self.motor_duty
+        if self.model_error is None:
+            try:
+                self.rig.advance(self._tick_s, d0)
+            except ModelError as exc:
+                self.model_error = str(exc)
+                log.warning("firmware device: the model stopped: %s", exc)
+        self.axle.advance(self._tick_s, d1)
+        end = (self.ticks + 1) * self._slice
+        c0, c1 = self.counts
+        self.avr.encoder_target(0, c0, end)
+        self.avr.encoder_target(1, c1, end)
+        self._push()
+        self.avr.run_until(end)
+        self.motor_duty = self.avr.take_duty()
+        self.ticks += 1
+
+    def drain(self) -> bytes:
+        """The bytes the UART sent since the last drain."""
+        return self.avr.uart_pull()
+
+    def close(self) -> None:
+        """Free the emulated AVR."""
+        self.avr.close()
