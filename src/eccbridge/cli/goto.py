@@ -15,6 +15,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
 from eccbridge.control.goto import GotoController
@@ -69,6 +70,7 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write every telemetry row to this CSV file.")  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@rerun_options
 @baud_option
 @connect_options
 @one_line_errors
@@ -82,6 +84,8 @@ def command(
     drive_min: float,
     csv_path: Path | None,
     no_progress: bool,
+    save_path: Path | None,
+    viewer: bool,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -123,7 +127,12 @@ def command(
                 file=sys.stderr,
             )
 
+        recording = None
         try:
+            meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
+                    "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
+                    f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
+            recording = start_recording(rig, save_path, viewer, meta)
             result = goto(
                 rig,
                 target_m,
@@ -135,6 +144,8 @@ def command(
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
+            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+            if csv is not None:
                 csv.close()
     for line in summary_lines(result, csv):
         click.echo(line)

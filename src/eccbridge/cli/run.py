@@ -19,6 +19,7 @@ from click._termui_impl import ProgressBar
 from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.errors import UsageError
 from eccbridge.recording import CsvWriter
@@ -109,6 +110,7 @@ class RunSummary:
               help="Telemetry rate asked for (the device may grant less).")  # fmt: skip
 @click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@rerun_options
 @baud_option
 @connect_options
 @one_line_errors
@@ -120,6 +122,8 @@ def command(
     rate_hz: int,
     reconnect: bool,
     no_progress: bool,
+    save_path: Path | None,
+    viewer: bool,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -136,7 +140,12 @@ def command(
                 csv = CsvWriter(csv_path, truth=truth)
             except OSError as exc:
                 raise UsageError(f"cannot write {csv_path}: {exc.strerror or exc}") from None
+        recording = None
         try:
+            meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
+                    "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
+                    f"reconnect {reconnect}"}  # fmt: skip
+            recording = start_recording(rig, save_path, viewer, meta)
             if csv is not None:
                 rig.add_listener(csv)
             rig.add_listener(summary)
@@ -163,6 +172,8 @@ def command(
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
+            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+            if csv is not None:
                 csv.close()
         for line in summary.lines(rig, profile, csv):
             click.echo(line)

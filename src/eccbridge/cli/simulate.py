@@ -18,6 +18,7 @@ from typing import Any, TextIO
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -91,6 +92,7 @@ def _positive_finite(name: str, value: float) -> float:
     metavar="FILE",
     help="Write the trajectory as CSV to FILE ('-' for standard output).",
 )
+@rerun_options
 @one_line_errors
 def command(
     duration_s: float,
@@ -100,6 +102,8 @@ def command(
     params_file: Path | None,
     rate_hz: float,
     csv_path: str | None,
+    save_path: Path | None,
+    viewer: bool,
 ) -> None:
     """Integrate the paper's single-eccentric model (Table 3, from rest) and write x(t).
 
@@ -121,7 +125,16 @@ def command(
 
     from sim_backend.model.line import simulate
 
-    traj = simulate(params, duration_s, duty=duty, rate_hz=rate_hz)
+    meta = {"command": "simulate", "profile": f"duty {duty:g} for {duration_s:g} s",
+            "parameters": ", ".join(f"{k} = {getattr(params, k)!r}" for k in params.__slots__),
+            "rate": f"{rate_hz:g} Hz"}  # fmt: skip
+    recording = open_recording(save_path, viewer, meta)
+    try:
+        traj = simulate(params, duration_s, duty=duty, rate_hz=rate_hz)
+        if recording is not None:
+            recording.log_model(_columns(traj))
+    finally:
+        close_recording(recording)
 
     if csv_path is not None:
         if csv_path == "-":
@@ -146,6 +159,15 @@ def command(
         f"stick {traj.stick_share * 100:.1f} % of the time; transitions: {events}",
         err=True,
     )
+
+
+def _columns(traj: Any) -> dict[str, Any]:
+    """The trajectory as arrays named like the CSV's columns (for the Rerun recording)."""
+    import numpy as np
+
+    cols: dict[str, Any] = {name: np.asarray(getattr(traj, name)) for name in CSV_COLUMNS[:-1]}
+    cols["mode"] = np.array([m.value for m in traj.mode])
+    return cols
 
 
 def _write_csv(fh: TextIO, traj: Any) -> None:
