@@ -51,11 +51,12 @@ def run_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     d = tmp_path_factory.mktemp("run")
     csv_path, rrd = d / "run.csv", d / "run.rrd"
     port = SIM + "&baud=1000000"
-    code, _, err = invoke(
+    code, out, err = invoke(
         "run", "--port", port, "--profile", PROFILE, "--rate", "500",
         "--csv", str(csv_path), "--save", str(rrd), "--no-progress",
     )  # fmt: skip
     assert code == 0, err
+    assert f"recording: {rrd}" in out  # the summary says where the recording went
     return csv_path, rrd
 
 

@@ -177,3 +177,5 @@ def command(
                 csv.close()
         for line in summary.lines(rig, profile, csv):
             click.echo(line)
+        if save_path is not None:
+            click.echo(f"recording: {save_path} (open it with: rerun {save_path})")
