@@ -128,6 +128,16 @@ TEST(quadrature_truth_table) {
     }
 }
 
+TEST(quadrature_table_matches_step) {
+    // The interrupts' table (ECCB_QUAD_TABLE_INIT) is eccb_quad_step for every transition.
+    const int8_t table[16] = ECCB_QUAD_TABLE_INIT;
+    for (uint8_t prev = 0; prev < 4; ++prev) {
+        for (uint8_t s = 0; s < 4; ++s) {
+            CHECK_EQ(table[(prev << 2) | s], eccb_quad_step(prev, s));
+        }
+    }
+}
+
 namespace {
 
 struct LoopResult {
@@ -212,7 +222,7 @@ TEST(pid_anti_windup_leaves_saturation_promptly) {
     }
     CHECK_EQ(mo.w[0].duty_out, 1.0f);
     CHECK(mo.w[0].saturated());
-    CHECK(mo.w[0].pid.integ <= 1.0f);
+    CHECK(mo.w[0].pid.integ_duty() <= 1.0f);
     mo.set_speed(0, 5.0f, &q, 0);
     int left_after = -1;
     for (int j = 0; j < 3 * ECCB_CONTROL_RATE_HZ; ++j) {
@@ -238,12 +248,12 @@ TEST(pid_integrator_does_not_wind_up) {
     p.set_gains(g);
     p.reset();
     for (int k = 0; k < 5000; ++k) {
-        p.update(30.0f, 17.0f);
+        p.update_rad_s(30.0f, 17.0f);
     }
     CHECK(p.saturated);
-    CHECK(p.integ <= 1.0f + 1e-6f);
+    CHECK(p.integ_duty() <= 1.0f + 1e-6f);
     int ticks = 0;
-    while (p.update(5.0f, 17.0f) >= 1.0f && ticks < 10000) {
+    while (p.update_rad_s(5.0f, 17.0f) >= 1.0f && ticks < 10000) {
         ++ticks;
     }
     NOTE("left +1 after %d ticks", ticks);
@@ -259,10 +269,10 @@ TEST(pid_holds_integrator_while_feedforward_saturates) {
     p.set_gains(g);
     p.reset();
     for (int k = 0; k < 5000; ++k) {
-        CHECK_EQ(p.update(30.0f, 17.0f), 1.0f);
+        CHECK_EQ(p.update_rad_s(30.0f, 17.0f), 1.0f);
     }
-    CHECK_EQ(p.integ, 0.0f);
-    CHECK_NEAR(p.update(5.0f, 5.0f), 0.058f * 5.0f, 1e-3);
+    CHECK_EQ(p.integ_duty(), 0.0f);
+    CHECK_NEAR(p.update_rad_s(5.0f, 5.0f), 0.058f * 5.0f, 1e-3);
 }
 
 TEST(pid_integrator_bounded_to_duty_range) {
@@ -273,10 +283,10 @@ TEST(pid_integrator_bounded_to_duty_range) {
     p.set_gains(g);
     p.reset();
     for (int k = 0; k < 10000; ++k) {
-        p.update(-5.0f, -10.0f);
+        p.update_rad_s(-5.0f, -10.0f);
     }
-    CHECK(p.integ <= 1.0f);
-    CHECK(p.integ >= 0.99f);
+    CHECK(p.integ_duty() <= 1.0f);
+    CHECK(p.integ_duty() >= 0.99f);
 }
 
 TEST(pid_anti_windup_negative_side) {
@@ -285,15 +295,15 @@ TEST(pid_anti_windup_negative_side) {
     p.set_gains(g);
     p.reset();
     for (int k = 0; k < 10000; ++k) {
-        CHECK_EQ(p.update(-40.0f, 0.0f), -1.0f);  // error -40 rad/s for 10 s
+        CHECK_EQ(p.update_rad_s(-40.0f, 0.0f), -1.0f);  // error -40 rad/s for 10 s
     }
     CHECK(p.saturated);
-    CHECK(p.integ >= -1.0f);
+    CHECK(p.integ_duty() >= -1.0f);
     // Error sign change: +1 rad/s. u = kp*1 + I, and I has not wound beyond -1.
-    float u = p.update(1.0f, 0.0f);
+    float u = p.update_rad_s(1.0f, 0.0f);
     int ticks = 0;
     while (u <= -1.0f && ticks < 1000) {
-        u = p.update(1.0f, 0.0f);
+        u = p.update_rad_s(1.0f, 0.0f);
         ++ticks;
     }
     NOTE("left -1 after %d more ticks", ticks);
@@ -341,8 +351,8 @@ TEST(pid_bumpless_switch_from_open_loop) {
     PidGains g = {0.1f, 1.0f, 0.0f, 0.05f};
     p.set_gains(g);
     p.start(0.6f, 8.0f);
-    CHECK_NEAR(p.integ, 0.6f - 0.05f * 8.0f, 1e-6);
-    CHECK_NEAR(p.update(8.0f, 8.0f), 0.6f, 1e-3);
+    CHECK_NEAR(p.integ_duty(), 0.6f - 0.05f * 8.0f, 1e-6);
+    CHECK_NEAR(p.update_rad_s(8.0f, 8.0f), 0.6f, 1e-3);
 }
 
 TEST(pid_derivative_on_measurement) {
@@ -350,10 +360,10 @@ TEST(pid_derivative_on_measurement) {
     PidGains g = {0.0f, 0.0f, 0.01f, 0.0f};
     p.set_gains(g);
     p.reset();
-    CHECK_EQ(p.update(5.0f, 0.0f), 0.0f);  // first update: no derivative history, no kick
+    CHECK_EQ(p.update_rad_s(5.0f, 0.0f), 0.0f);  // first update: no derivative history, no kick
     // Measurement up 0.001 rad/s in one tick = 1 rad/s^2: -kd * 1 = -0.01.
-    CHECK_NEAR(p.update(5.0f, 0.001f), -0.01f, 1e-6);
-    CHECK_EQ(p.update(100.0f, 0.001f), 0.0f);  // a setpoint step alone gives no derivative
+    CHECK_NEAR(p.update_rad_s(5.0f, 0.001f), -0.01f, 1e-6);
+    CHECK_EQ(p.update_rad_s(100.0f, 0.001f), 0.0f);  // a setpoint step alone gives no derivative
 }
 
 TEST(scheduler_rate_and_overruns) {

@@ -136,6 +136,11 @@ DT_F = f32(1.0 / RATE_HZ_F)
 RAD_PER_COUNT = f32(TWO_PI_F / float(ENCODER_CPR))
 SPEED_SCALE = f32(f32(TWO_PI_F * RATE_HZ_F) / f32(float(ENCODER_CPR) * float(SPEED_WINDOW)))
 """``ECCB_SPEED_SCALE``: rad/s per count of difference over the window."""
+COUNTS_PER_RAD_S = f32(1.0 / SPEED_SCALE)
+"""``ECCB_COUNTS_PER_RAD_S``: counts of difference over the window per rad/s."""
+Q8_COUNTS_PER_RAD_S = f32(COUNTS_PER_RAD_S * 256.0)
+_KP_SCALE = f32(SPEED_SCALE * 262144.0)  # 2^18
+_KI_SCALE = f32(SPEED_SCALE * 4194304.0)  # 2^22
 MAX_SPEED_RAD_S = f32(40.0)
 PID_KP, PID_KI, PID_KD, PID_KFF = f32(0.10), f32(1.00), f32(0.0), f32(0.058)
 
@@ -188,18 +193,61 @@ class WheelAngle:
         return f32(self.pos * RAD_PER_COUNT)
 
 
+_Q24_ONE = 1 << 24
+_TERM_LIM = 1 << 28  # 16 duty in Q24
+_PROD_LIM = 1 << 30
+
+
+def _gain_q(g: float) -> int:
+    """``gain_q``: a gain (float, in its fixed-point scale) to an integer, rounded, <= 2^30."""
+    return _PROD_LIM if not g < float(_PROD_LIM) else int(f32(g + 0.5))
+
+
+def _mul_sat(e: int, g: int, lim: int) -> int:
+    """``mul_sat``: ``e * g`` saturated at +-2^30 (``lim`` = 2^30 // g)."""
+    return _PROD_LIM if e > lim else (-_PROD_LIM if e < -lim else e * g)
+
+
+def _duty_q24(v: float) -> int:
+    """``duty_q24``: a float duty to Q24, truncated toward zero, saturated at +-16."""
+    if not v < 16.0:
+        return _TERM_LIM
+    if not v > -16.0:
+        return -_TERM_LIM
+    return int(v * 16777216.0)  # exact product; int() truncates toward zero as the C++ cast
+
+
+def _clamp_q24(v: int) -> int:
+    return _Q24_ONE if v > _Q24_ONE else (-_Q24_ONE if v < -_Q24_ONE else v)
+
+
+def _q8_counts(v: float) -> int:
+    """``Pid::q8_counts``: rad/s to Q8 counts per window, rounded half away from zero."""
+    c = f32(v * Q8_COUNTS_PER_RAD_S)
+    return int(f32(c + 0.5)) if c >= 0.0 else int(f32(c - 0.5))
+
+
 class Pid:
     """``Pid``: ``u = kff*sp + kp*e + I - kd*dw/dt``, anti-windup by conditional integration.
 
-    The integrator is in duty units with ``|I| <= 1``; the derivative acts on the measurement;
-    :meth:`start` makes the switch from open loop bumpless with ``I = duty - kff*w``.
+    Fixed point as the firmware (control.h): error in Q8 counts per window, duty, integrator
+    and terms in Q24, ``kp_q`` = kp*scale*2^18 (product >> 2), ``ki_q`` = ki*dt*scale*2^22
+    (product >> 6), products saturated at 2^30; ``kff*sp`` and the setpoint's conversion in
+    float (the firmware caches them per setpoint: the same values), the derivative (kd != 0) in
+    float on the count difference. :meth:`start` makes the switch from open loop bumpless with
+    ``I = duty - kff*w``.
     """
 
-    __slots__ = ("have_prev", "integ", "kd_rate", "kff", "ki_dt", "kp", "prev_meas", "saturated")
+    __slots__ = (
+        "have_prev", "integ", "kd_c", "kff", "ki_lim", "ki_q", "kp", "kp_lim", "kp_q",
+        "prev_meas", "saturated",
+    )  # fmt: skip
 
     def __init__(self) -> None:
-        self.kp = self.ki_dt = self.kd_rate = self.kff = 0.0
-        self.integ = 0.0
+        self.kp = self.kff = self.kd_c = 0.0
+        self.kp_q = self.ki_q = 0
+        self.kp_lim = self.ki_lim = _PROD_LIM
+        self.integ = 0
         self.prev_meas = 0.0
         self.have_prev = False
         self.saturated = False
@@ -208,40 +256,44 @@ class Pid:
     def set_gains(self, kp: float, ki: float, kd: float, kff: float) -> None:
         """``Pid::set_gains``: keeps the controller state."""
         self.kp = kp
-        self.ki_dt = f32(ki * DT_F)
-        self.kd_rate = f32(kd * RATE_HZ_F)
         self.kff = kff
+        self.kd_c = f32(f32(kd * RATE_HZ_F) * SPEED_SCALE)
+        self.kp_q = _gain_q(f32(kp * _KP_SCALE))
+        self.ki_q = _gain_q(f32(f32(ki * DT_F) * _KI_SCALE))
+        self.kp_lim = _PROD_LIM // self.kp_q if self.kp_q else _PROD_LIM
+        self.ki_lim = _PROD_LIM // self.ki_q if self.ki_q else _PROD_LIM
 
     def reset(self) -> None:
         """``Pid::reset``."""
-        self.integ = 0.0
+        self.integ = 0
         self.prev_meas = 0.0
         self.have_prev = False
         self.saturated = False
 
     def start(self, duty_in_force: float, meas: float) -> None:
-        """``Pid::start``: bumpless entry into closed loop."""
-        self.integ = clampf(f32(duty_in_force - f32(self.kff * meas)), -1.0, 1.0)
+        """``Pid::start``: bumpless entry into closed loop (``meas`` in rad/s)."""
+        self.integ = _duty_q24(clampf(f32(duty_in_force - f32(self.kff * meas)), -1.0, 1.0))
         self.have_prev = False
         self.saturated = False
 
-    def update(self, sp: float, meas: float) -> float:
-        """``Pid::update``: the duty for setpoint ``sp`` and measured speed ``meas``."""
-        e = f32(sp - meas)
-        base = f32(f32(self.kff * sp) + f32(self.kp * e))
-        if self.kd_rate != 0.0:
+    def update(self, sp: float, diff: int) -> float:
+        """``Pid::update``: the duty for setpoint ``sp`` (rad/s) and the window difference."""
+        e = _q8_counts(sp) - diff * 256
+        base = _duty_q24(f32(self.kff * sp)) + ((_mul_sat(e, self.kp_q, self.kp_lim) + 2) >> 2)
+        if bits(self.kd_c) & 0x7FFF_FFFF:
+            m = float(diff)
             if self.have_prev:
-                base = f32(base - f32(self.kd_rate * f32(meas - self.prev_meas)))
-            self.prev_meas = meas
+                base -= _duty_q24(f32(self.kd_c * f32(m - self.prev_meas)))
+            self.prev_meas = m
             self.have_prev = True
-        i_new = clamp1(f32(self.integ + f32(self.ki_dt * e)))
-        u = f32(base + i_new)
-        if gt0(e) if gt1(u) else (ltm1(u) and lt0(e)):
-            u = f32(base + self.integ)  # hold I
+        i_new = _clamp_q24(self.integ + ((_mul_sat(e, self.ki_q, self.ki_lim) + 32) >> 6))
+        u = base + i_new
+        if e > 0 if u > _Q24_ONE else (u < -_Q24_ONE and e < 0):
+            u = base + self.integ  # hold I
         else:
             self.integ = i_new
-        self.saturated = (bits(u) & 0x7FFF_FFFF) >= 0x3F80_0000
-        return clamp1(u)
+        self.saturated = u >= _Q24_ONE or u <= -_Q24_ONE
+        return float(_clamp_q24(u)) * 2.0**-24  # exact
 
 
 class TickScheduler:
@@ -637,7 +689,7 @@ class Motion:
                         h.setpoint = 0.0
                         h.pid.reset()
             if h.closed:
-                h.duty_out = h.pid.update(h.setpoint, h.est.w())
+                h.duty_out = h.pid.update(h.setpoint, h.est.diff)
             else:
                 h.duty_out = 0.0 if h.mode == MODE_IDLE else h.duty_cmd
 

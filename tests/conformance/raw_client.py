@@ -185,8 +185,23 @@ class RawClient:
             raise ConformanceError(f"no telemetry within {timeout_s} s")
         return got[0]
 
-    def event(self, code: int, timeout_s: float, *, keepalive: bool = True) -> p.Event | None:
-        """The next EVENT with this code, or None."""
+    def mark(self) -> int:
+        """A position in the received log, for :meth:`event`'s ``since``."""
+        return len(self.log)
+
+    def event(
+        self, code: int, timeout_s: float, *, keepalive: bool = True, since: int | None = None
+    ) -> p.Event | None:
+        """The next EVENT with this code, or None.
+
+        ``since`` (a :meth:`mark`) also accepts such an event received from that point on even if
+        a later wait already passed over it: an ESTOP acts in the receive interrupt, so its event
+        may come before the ACK that :meth:`ack` waited for.
+        """
+        if since is not None:
+            for frame in self.log[since : self._unread]:
+                if isinstance(frame.msg, p.Event) and frame.msg.event == code:
+                    return frame.msg
         frame = self.wait_for(
             lambda f: isinstance(f.msg, p.Event) and f.msg.event == code,
             timeout_s,

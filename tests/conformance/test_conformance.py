@@ -402,8 +402,9 @@ def test_estop_latches_until_cleared(client: RawClient) -> None:
     telemetry_on(client)
     client.ack(p.SetDuty(1, 0.5, 0.0))
     assert client.messages(p.Telemetry, 1.0, 2)[-1].duty0_q15 == q15(0.5)
+    mark = client.mark()
     client.ack(p.Estop())
-    assert client.event(p.EventCode.ESTOP, 1.0) is not None
+    assert client.event(p.EventCode.ESTOP, 1.0, since=mark) is not None
     tel = client.messages(p.Telemetry, 1.0, 2)[-1]
     assert tel.flags & p.TelemetryFlag.ESTOP and tel.duty0_q15 == 0
     assert client.nack(p.SetDuty(1, 0.5, 0.0)).error == E.E_ESTOP_ACTIVE

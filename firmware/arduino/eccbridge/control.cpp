@@ -36,7 +36,9 @@ void SpeedEstimator::init(int32_t raw) {
     diff = 0;
 }
 
-void SpeedEstimator::update(int32_t raw) {
+// Out of line, as WheelAngle::update: inlined into Motion::tick they were slower (register
+// pressure, spills) and larger.
+__attribute__((noinline)) void SpeedEstimator::update(int32_t raw) {
     const uint16_t now = (uint16_t)raw;
     // Wrapping 16-bit difference, reinterpreted as signed (exact while |diff| < 2^15).
     const uint16_t du = (uint16_t)(now - hist[idx]);
@@ -45,7 +47,7 @@ void SpeedEstimator::update(int32_t raw) {
     idx = (uint8_t)(idx + 1 >= ECCB_SPEED_WINDOW ? 0 : idx + 1);
 }
 
-void WheelAngle::update(int32_t count) {
+__attribute__((noinline)) void WheelAngle::update(int32_t count) {
     const int32_t delta = (int32_t)((uint32_t)count - (uint32_t)last);
     last = count;
     if (delta == 0) {
@@ -62,46 +64,123 @@ void WheelAngle::update(int32_t count) {
     pos = (uint16_t)p;
 }
 
+namespace {
+
+const int32_t Q24_ONE = 16777216L;     // 1.0 in Q24
+const int32_t TERM_LIM = 268435456L;  // 16 duty in Q24: the feed-forward and derivative limits
+const int32_t PROD_LIM = 1073741824L;  // 2^30: the saturation of e * kp_q and e * ki_q
+
+// A gain g >= 0 (float, already in its fixed-point scale) to int32, rounded, at most 2^30.
+int32_t gain_q(float g) {
+    if (!(g < 1073741824.0f)) {
+        return PROD_LIM;
+    }
+    return (int32_t)(g + 0.5f);
+}
+
+// |e| above which e * g overflows PROD_LIM.
+int32_t gain_lim(int32_t g) { return g == 0 ? PROD_LIM : PROD_LIM / g; }
+
+// e * g, saturated at +-PROD_LIM (g >= 0; lim = gain_lim(g)).
+inline int32_t mul_sat(int32_t e, int32_t g, int32_t lim) {
+    if (e > lim) {
+        return PROD_LIM;
+    }
+    if (e < -lim) {
+        return -PROD_LIM;
+    }
+    return e * g;
+}
+
+// A duty in float to Q24, truncated toward zero, saturated at +-16 (TERM_LIM). Out of line, as
+// q8_counts: used off the per-tick path (setpoint changes, start, derivative), where flash
+// matters more than a call.
+__attribute__((noinline)) int32_t duty_q24(float v) {
+    if (!(v < 16.0f)) {
+        return TERM_LIM;
+    }
+    if (!(v > -16.0f)) {
+        return -TERM_LIM;
+    }
+    return (int32_t)(v * 16777216.0f);  // exact product, then truncation
+}
+
+int32_t clamp_q24(int32_t v) { return v > Q24_ONE ? Q24_ONE : (v < -Q24_ONE ? -Q24_ONE : v); }
+
+// u (|u| <= 2^24) as a float: the conversion is exact, and so is the scaling by 2^-24, done on
+// the exponent instead of by a float multiplication.
+float q24_float(int32_t u) {
+    if (u == 0) {
+        return 0.0f;
+    }
+    union {
+        float f;
+        uint32_t b;
+    } c;
+    c.f = (float)u;
+    c.b -= (uint32_t)24 << 23;
+    return c.f;
+}
+
+}  // namespace
+
+__attribute__((noinline)) int32_t Pid::q8_counts(float v) {
+    const float c = v * (ECCB_COUNTS_PER_RAD_S * 256.0f);
+    return (int32_t)(c >= 0.0f ? c + 0.5f : c - 0.5f);
+}
+
 void Pid::set_gains(const PidGains& g) {
     kp = g.kp;
-    ki_dt = g.ki * ECCB_DT;
-    kd_rate = g.kd * ECCB_RATE_HZ;
     kff = g.kff;
+    kd_c = (g.kd * ECCB_RATE_HZ) * ECCB_SPEED_SCALE;
+    kp_q = gain_q(g.kp * (ECCB_SPEED_SCALE * 262144.0f));                 // * 2^18
+    ki_q = gain_q((g.ki * ECCB_DT) * (ECCB_SPEED_SCALE * 4194304.0f));    // * 2^22
+    kp_lim = gain_lim(kp_q);
+    ki_lim = gain_lim(ki_q);
+    sp_valid = false;  // kff changed: kff * sp must be recomputed
 }
 
 void Pid::reset() {
-    integ = 0.0f;
+    integ = 0;
     prev_meas = 0.0f;
     have_prev = false;
     saturated = false;
 }
 
 void Pid::start(float duty_in_force, float meas) {
-    integ = eccb_clampf(duty_in_force - kff * meas, -1.0f, 1.0f);
+    integ = duty_q24(eccb_clampf(duty_in_force - kff * meas, -1.0f, 1.0f));
     have_prev = false;
     saturated = false;
 }
 
-float Pid::update(float sp, float meas) {
-    const float e = sp - meas;
-    float base = kff * sp + kp * e;
-    if (kd_rate != 0.0f) {
+float Pid::update_q(float sp, int32_t meas_q, const float* meas_c) {
+    const uint32_t b = eccb_bits(sp);
+    if (!sp_valid || b != sp_bits) {
+        ff_q = duty_q24(kff * sp);
+        sp_q = q8_counts(sp);
+        sp_bits = b;
+        sp_valid = true;
+    }
+    const int32_t e = sp_q - meas_q;  // Q8 counts per window
+    int32_t base = ff_q + ((mul_sat(e, kp_q, kp_lim) + 2) >> 2);
+    if ((eccb_bits(kd_c) & 0x7FFFFFFFUL) != 0) {  // kd != 0 (+0 and -0 alike)
+        const float m = meas_c != 0 ? *meas_c : (float)(meas_q / 256);
         if (have_prev) {
-            base -= kd_rate * (meas - prev_meas);
+            base -= duty_q24(kd_c * (m - prev_meas));
         }
-        prev_meas = meas;
+        prev_meas = m;
         have_prev = true;
     }
-    const float i_new = eccb_clamp1(integ + ki_dt * e);
-    float u = base + i_new;
+    const int32_t i_new = clamp_q24(integ + ((mul_sat(e, ki_q, ki_lim) + 32) >> 6));
+    int32_t u = base + i_new;
     // Conditional integration: no integration that pushes further into saturation.
-    if (eccb_gt1(u) ? eccb_gt0(e) : (eccb_ltm1(u) && eccb_lt0(e))) {
+    if (u > Q24_ONE ? e > 0 : (u < -Q24_ONE && e < 0)) {
         u = base + integ;  // hold I
     } else {
         integ = i_new;
     }
-    saturated = (eccb_bits(u) & 0x7FFFFFFFUL) >= 0x3F800000UL;  // |u| >= 1: at the limit
-    return eccb_clamp1(u);
+    saturated = u >= Q24_ONE || u <= -Q24_ONE;  // |u| >= 1: at the limit
+    return q24_float(clamp_q24(u));
 }
 
 void TickScheduler::init(uint32_t now) {

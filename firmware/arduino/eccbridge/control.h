@@ -3,7 +3,8 @@
 // Plain C++ (no Arduino or AVR headers): the sketch runs it at ECCB_CONTROL_RATE_HZ and the host's
 // unit tests (firmware/tests) run it against a motor model. Everything is fixed-size, no heap.
 // Floats are single precision; the per-tick path avoids divisions (reciprocals are precomputed)
-// because the AVR has no FPU and a float division costs ~30 us there.
+// because the AVR has no FPU and a float division costs ~30 us there, and the PID runs in fixed
+// point (see Pid).
 #ifndef ECCB_CONTROL_H
 #define ECCB_CONTROL_H
 
@@ -21,6 +22,8 @@ static const float ECCB_RAD_PER_COUNT = ECCB_TWO_PI / (float)ECCB_ENCODER_CPR;
 // Speed estimate: rad/s per count of difference over the window.
 static const float ECCB_SPEED_SCALE =
     ECCB_TWO_PI * (float)ECCB_CONTROL_RATE_HZ / ((float)ECCB_ENCODER_CPR * (float)ECCB_SPEED_WINDOW);
+// Its inverse: counts of difference over the window per rad/s (the PID's unit of speed).
+static const float ECCB_COUNTS_PER_RAD_S = 1.0f / ECCB_SPEED_SCALE;
 
 // Out of line on purpose: inlined, each float comparison is a library call plus register moves,
 // and these helpers are used often enough for that to cost flash.
@@ -57,9 +60,8 @@ bool eccb_finite(float v);
 // The history keeps only the low 16 bits of each count: the difference over a window is far below
 // 2^15 at any speed the motor reaches, so 16-bit wrapping arithmetic is exact and halves the RAM.
 // It takes raw (never reset) counts, so RESET_ENCODERS does not disturb it.
-// The tick stores only the integer count difference; the float speed is computed when someone
-// needs it (the PID of a closed-loop wheel, telemetry), so idle and open-loop wheels cost no
-// float arithmetic.
+// The tick stores only the integer count difference, which the PID takes as it is; the float
+// speed is computed only for telemetry and the bumpless switch into closed loop.
 struct SpeedEstimator {
     uint16_t hist[ECCB_SPEED_WINDOW];  // low 16 bits of the counts of the last N ticks
     uint8_t idx;                       // slot of the oldest count (= the next to overwrite)
@@ -110,22 +112,61 @@ struct PidGains {
 // - Bumpless switching from open loop: start() sets I so that the controller would hold the
 //   present operating point with the duty in force: I = duty - kff*w (= the duty when kff = 0).
 //
-// The gains are kept pre-scaled for the fixed tick (ki*dt, kd/dt) so that a tick spends no
-// multiplication on dt; an AVR float operation costs 5-10 us.
+// Fixed point, because an AVR float addition or multiplication costs 100-150 cycles and a 32-bit
+// integer one a few to ~40. Formats:
+//   speed, error   Q8 counts per window (SpeedEstimator::diff * 256; 1 LSB = 0.0008 rad/s)
+//   duty, I, terms Q24 (1.0 = 2^24), int32
+//   kp_q           duty Q26 per Q8 count (kp * ECCB_SPEED_SCALE * 2^18): kp*e = (e*kp_q) >> 2
+//   ki_q           duty Q30 per Q8 count and tick (ki * dt * ECCB_SPEED_SCALE * 2^22): >> 6
+// Products saturate instead of overflowing (the gains may be any finite value >= 0): e*kp_q at
+// +-2^30 (16 duty), e*ki_q at +-2^30 (one full duty per tick); the feed-forward and derivative
+// terms at 16 duty. Since the output is clamped to [-1, 1] and |I| <= 1, a term beyond those
+// limits only differs from the exact controller if another term of opposite sign cancels more
+// than 15 duty of it. Rounded shifts (half up) keep the terms unbiased.
+// The feed-forward kff*sp and the setpoint's conversion to Q8 counts are done in float once per
+// setpoint (cached, compared by bit pattern). The derivative term, when kd != 0 (not the default),
+// stays in float on the measurement in counts per window. The output is converted to float once
+// (exactly: |u| <= 2^24), which the motor outputs and telemetry take.
 struct Pid {
-    float kp;
-    float ki_dt;      // ki * dt
-    float kd_rate;    // kd / dt
-    float kff;
-    float integ;      // I, duty
-    float prev_meas;  // w at the previous update, for the derivative
+    float kp;         // as set (duty per rad/s), for reading back
+    float kff;        // duty per rad/s of setpoint
+    float kd_c;       // kd / dt * ECCB_SPEED_SCALE: duty per count per window of change per tick
+    int32_t kp_q;     // see above
+    int32_t ki_q;
+    int32_t kp_lim;   // |e| above which e * kp_q saturates (2^30 / kp_q)
+    int32_t ki_lim;   // the same for ki_q
+    int32_t integ;    // I, duty Q24, |I| <= 2^24
+    float prev_meas;  // measurement at the previous update (counts per window), for the derivative
     bool have_prev;   // false on the first update after reset/start: no derivative term
     bool saturated;   // the last output was at its limit: |u| >= 1 before clamping
+    // For the setpoint whose IEEE 754 bits are sp_bits (valid while sp_valid): kff * sp in Q24
+    // and the setpoint in Q8 counts per window.
+    bool sp_valid;
+    uint32_t sp_bits;
+    int32_t ff_q;
+    int32_t sp_q;
 
     void set_gains(const PidGains& g);           // keeps the controller state
     void reset();                                // I = 0, no derivative history
-    void start(float duty_in_force, float meas);  // bumpless entry into closed loop
-    float update(float sp, float meas);          // one tick (dt = ECCB_DT)
+    void start(float duty_in_force, float meas);  // bumpless entry into closed loop; meas rad/s
+    // One tick (dt = ECCB_DT): setpoint sp in rad/s, the measurement as the estimator's count
+    // difference over the window (SpeedEstimator::diff). The firmware's path.
+    float update(float sp, int16_t diff) { return update_q(sp, (int32_t)diff * 256, 0); }
+    // The same with the measurement in rad/s, rounded to Q8 counts for P and I and unrounded for
+    // the derivative: for the host tests, which state their cases in rad/s.
+    float update_rad_s(float sp, float meas) {
+        const float meas_c = meas * ECCB_COUNTS_PER_RAD_S;
+        return update_q(sp, q8_counts(meas), &meas_c);
+    }
+    float integ_duty() const { return (float)integ * (1.0f / 16777216.0f); }  // I as a duty
+
+    // round(v * ECCB_COUNTS_PER_RAD_S * 256), half away from zero; |v| well below 2^20 rad/s.
+    static int32_t q8_counts(float v);
+
+   private:
+    // meas_q: Q8 counts per window; meas_c: the same in float if finer than meas_q (host tests),
+    // else null (the derivative then uses meas_q / 256, exact for the firmware's whole counts).
+    float update_q(float sp, int32_t meas_q, const float* meas_c);
 };
 
 // A micros()-driven fixed-rate scheduler. poll(now) says whether a tick is due; ticks are spaced

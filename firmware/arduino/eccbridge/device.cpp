@@ -34,19 +34,37 @@ int16_t duty_q15(float duty) {
     return (int16_t)(v >= 0.0f ? v + 0.5f : v - 0.5f);
 }
 
-void send_telemetry(Device* d, uint32_t t_us, const LinkStats& link) {
+int16_t tel_duty(Device* d, uint8_t i, float duty) {
+    const uint32_t b = eccb_bits(duty);
+    if (b != d->tel_duty_bits[i]) {
+        d->tel_duty_bits[i] = b;
+        d->tel_duty_q15[i] = duty_q15(duty);
+    }
+    return d->tel_duty_q15[i];
+}
+
+float tel_speed(Device* d, uint8_t i, const SpeedEstimator& est) {
+    if (est.diff != d->tel_w_diff[i]) {
+        d->tel_w_diff[i] = est.diff;
+        d->tel_w[i] = est.w();
+    }
+    return d->tel_w[i];
+}
+
+// Out of line (as Motion::tick): smaller, and no slower, than inlined into loop().
+__attribute__((noinline)) void send_telemetry(Device* d, uint32_t t_us, const LinkStats& link) {
     const Motion& mo = d->motion;
     MsgTelemetry m;
     m.t_us = t_us;
     m.tel_seq = d->tel_seq++;
     m.enc0 = d->count[0];
     m.enc1 = d->count[1];
-    m.w0_rad_s = mo.w[0].est.w();
-    m.w1_rad_s = mo.w[1].est.w();
+    m.w0_rad_s = tel_speed(d, 0, mo.w[0].est);
+    m.w1_rad_s = tel_speed(d, 1, mo.w[1].est);
     m.sp0_rad_s = mo.w[0].speed_setpoint();
     m.sp1_rad_s = mo.w[1].speed_setpoint();
-    m.duty0_q15 = duty_q15(mo.w[0].duty_out);
-    m.duty1_q15 = duty_q15(mo.w[1].duty_out);
+    m.duty0_q15 = tel_duty(d, 0, mo.w[0].duty_out);
+    m.duty1_q15 = tel_duty(d, 1, mo.w[1].duty_out);
     const uint16_t rx_total = (uint16_t)(link.rx_errors + link.rx_overflows);
     uint16_t flags = 0;
     if (d->host_wd.tripped) {

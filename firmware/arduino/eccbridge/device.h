@@ -46,6 +46,15 @@ struct Device {
     uint16_t rx_seen;                   // rx_errors + rx_overflows at the last telemetry frame
     uint16_t reset_cause;               // EVENT(BOOT).detail (MCUSR bits on the AVR)
     bool mcu_wdt_reset;                 // TELEMETRY flag MCU_WATCHDOG_RESET (until HELLO)
+    // Telemetry's float conversions, memoised per wheel: TELEMETRY.duty_q15 for the duty whose
+    // IEEE 754 bits are tel_duty_bits, TELEMETRY.w_rad_s for the window difference tel_w_diff.
+    // A duty or a speed that did not change since the last frame (idle, open loop, saturated,
+    // steady speed) costs a compare instead of ~400 cycles of soft-float. Exact: the same
+    // function of the same input. All zero at boot is consistent (duty 0.0 -> 0, diff 0 -> 0.0).
+    uint32_t tel_duty_bits[ECCB_N_WHEELS];
+    int16_t tel_duty_q15[ECCB_N_WHEELS];
+    int16_t tel_w_diff[ECCB_N_WHEELS];
+    float tel_w[ECCB_N_WHEELS];
 };
 
 // reset_cause: MCUSR-style bits (bit 3 WDRF = hardware watchdog reset).

@@ -3,6 +3,7 @@
 
 #include <Arduino.h>
 #include <avr/interrupt.h>
+#include <avr/pgmspace.h>
 #include <util/atomic.h>
 
 #include "cpu_map.h"
@@ -10,53 +11,58 @@
 
 namespace {
 
-volatile int32_t g_raw[ECCB_N_WHEELS];
+// The interrupts count into 16-bit accumulators (two-byte increments, fewer registers to save per
+// edge than a 32-bit count); encoders_read() folds them into the 32-bit raw counts g_raw (main
+// code only). No accumulator can overflow between two reads: the loop reads them every control
+// tick (1 ms), and even a stalled loop is reset by the AVR watchdog after 120 ms, far below the
+// 2^15 edges that would take at the encoders' < 13k edges/s per wheel.
+volatile int16_t g_acc[ECCB_N_WHEELS];
 volatile uint8_t g_state[ECCB_N_WHEELS];
+int32_t g_raw[ECCB_N_WHEELS];
+
+const int8_t k_quad[16] PROGMEM = ECCB_QUAD_TABLE_INIT;
 
 // One decoding step of wheel 0 / 1 to the new channel state `s`. Forced inline: a call from an
 // interrupt would make it save every call-clobbered register.
-inline void step0(uint8_t s) __attribute__((always_inline));
-inline void step1(uint8_t s) __attribute__((always_inline));
-
-inline void step0(uint8_t s) {
-    const int8_t d = eccb_quad_step(g_state[0], s);
-    g_state[0] = s;
-#if ECCB_ENC0_REVERSE
-    g_raw[0] -= d;
-#else
-    g_raw[0] += d;
-#endif
-}
-
-inline void step1(uint8_t s) {
-    const int8_t d = eccb_quad_step(g_state[1], s);
-    g_state[1] = s;
-#if ECCB_ENC1_REVERSE
-    g_raw[1] -= d;
-#else
-    g_raw[1] += d;
-#endif
+inline void step(uint8_t i, uint8_t s, bool reverse) __attribute__((always_inline));
+inline void step(uint8_t i, uint8_t s, bool reverse) {
+    const int8_t d = (int8_t)pgm_read_byte(&k_quad[(uint8_t)((uint8_t)(g_state[i] << 2) | s)]);
+    g_state[i] = s;
+    g_acc[i] = (int16_t)(reverse ? g_acc[i] - d : g_acc[i] + d);
 }
 
 }  // namespace
 
 #if defined(ECCB_CPU_UNO)
 
-ISR(INT0_vect) { step0(ENC0_STATE(ENC_PORT_READ())); }
-ISR(INT1_vect) { step1(ENC1_STATE(ENC_PORT_READ())); }
-// Channel B of both wheels (PD4, PD7) share PCINT2: decode both from one read; a wheel whose
-// state did not change steps by 0.
+// The port is read once per edge: both channels of a state come from the same instant.
+ISR(INT0_vect) {
+    const uint8_t p = ENC_PORT_READ();
+    step(0, ENC0_STATE(p), ECCB_ENC0_REVERSE);
+}
+ISR(INT1_vect) {
+    const uint8_t p = ENC_PORT_READ();
+    step(1, ENC1_STATE(p), ECCB_ENC1_REVERSE);
+}
+// Channel B of both wheels (PD4, PD7) share PCINT2: decode both from one read, stepping only a
+// wheel whose state changed (an unchanged one would step by 0).
 ISR(PCINT2_vect) {
     const uint8_t p = ENC_PORT_READ();
-    step0(ENC0_STATE(p));
-    step1(ENC1_STATE(p));
+    const uint8_t s0 = ENC0_STATE(p);
+    const uint8_t s1 = ENC1_STATE(p);
+    if (s0 != g_state[0]) {
+        step(0, s0, ECCB_ENC0_REVERSE);
+    }
+    if (s1 != g_state[1]) {
+        step(1, s1, ECCB_ENC1_REVERSE);
+    }
 }
 
 #elif defined(ECCB_CPU_MEGA)
 
-ISR(INT4_vect) { step0(ENC0_STATE_M()); }
+ISR(INT4_vect) { step(0, ENC0_STATE_M(), ECCB_ENC0_REVERSE); }
 ISR(INT3_vect, ISR_ALIASOF(INT4_vect));
-ISR(INT5_vect) { step1(ENC1_STATE_M()); }
+ISR(INT5_vect) { step(1, ENC1_STATE_M(), ECCB_ENC1_REVERSE); }
 ISR(INT2_vect, ISR_ALIASOF(INT5_vect));
 
 #endif
@@ -88,6 +94,8 @@ void encoders_init() {
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         g_raw[0] = 0;
         g_raw[1] = 0;
+        g_acc[0] = 0;
+        g_acc[1] = 0;
 #if defined(ECCB_CPU_UNO)
         const uint8_t p = ENC_PORT_READ();
         g_state[0] = ENC0_STATE(p);
@@ -112,8 +120,15 @@ void encoders_init() {
 }
 
 void encoders_read(int32_t raw[ECCB_N_WHEELS]) {
+    int16_t acc[ECCB_N_WHEELS];
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
-        raw[0] = g_raw[0];
-        raw[1] = g_raw[1];
+        acc[0] = g_acc[0];
+        acc[1] = g_acc[1];
+        g_acc[0] = 0;
+        g_acc[1] = 0;
+    }
+    for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
+        g_raw[i] = (int32_t)((uint32_t)g_raw[i] + (uint32_t)(int32_t)acc[i]);  // wraps at 2^32
+        raw[i] = g_raw[i];
     }
 }

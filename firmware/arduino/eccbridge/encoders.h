@@ -1,4 +1,4 @@
-// Quadrature encoders: x4 decoding in interrupts, 32-bit counts read atomically. AVR only.
+// Quadrature encoders: x4 decoding in interrupts, 32-bit counts. AVR only.
 //
 // Channel A of each wheel is on an external interrupt (INT0/INT1 on the Uno, pins 2 and 3), set
 // to fire on any edge (not low level, which the simavr emulator polls every cycle); channel B
@@ -15,8 +15,8 @@
 #include "config.h"
 
 void encoders_init();
-// Both raw counts, read with interrupts masked (a 32-bit read is four byte loads on the AVR and
-// could otherwise tear between them).
+// Both raw counts: the interrupts' 16-bit accumulators, taken and cleared with interrupts masked,
+// added to the 32-bit counts. Main code only (not from an interrupt).
 void encoders_read(int32_t raw[ECCB_N_WHEELS]);
 
 #endif  // ECCB_ENCODERS_H

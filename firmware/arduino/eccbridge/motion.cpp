@@ -93,8 +93,11 @@ bool Motion::profile_running() const {
     return false;
 }
 
-void Motion::tick(const int32_t raw[ECCB_N_WHEELS], const int32_t count[ECCB_N_WHEELS],
-                  EventQueue* q, uint32_t t_us) {
+// Out of line: inlined into loop() (LTO) it shares main's register pressure and stack frame, and
+// every access to a spilled value costs a pointer adjustment; alone it is faster and smaller.
+__attribute__((noinline)) void Motion::tick(const int32_t raw[ECCB_N_WHEELS],
+                                            const int32_t count[ECCB_N_WHEELS], EventQueue* q,
+                                            uint32_t t_us) {
     for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
         Wheel& h = w[i];
         h.est.update(raw[i]);
@@ -121,7 +124,7 @@ void Motion::tick(const int32_t raw[ECCB_N_WHEELS], const int32_t count[ECCB_N_W
             }
         }
         if (h.closed) {
-            h.duty_out = h.pid.update(h.setpoint, h.est.w());
+            h.duty_out = h.pid.update(h.setpoint, h.est.diff);
         } else {
             // duty_cmd is within [-1, 1]: commands and profile tables are checked on arrival.
             h.duty_out = h.mode == MODE_IDLE ? 0.0f : h.duty_cmd;

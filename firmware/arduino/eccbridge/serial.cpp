@@ -66,14 +66,52 @@ ISR(ECCB_UART_RX_vect, __attribute__((flatten))) {
     g_rx_head = (uint8_t)(head + 1);
 }
 
-ISR(ECCB_UART_UDRE_vect) {
-    const uint8_t tail = g_tx_tail;
-    if (tail == g_tx_head) {
-        UCSR0B &= (uint8_t)~_BV(UDRIE0);
-        return;
-    }
-    UDR0 = g_tx_buf[tail];
-    g_tx_tail = tx_next(tail);
+// Transmit: one byte from the ring per interrupt, or the interrupt off when the ring is empty.
+// In assembly: it runs once per byte sent (8000 times a second at 115200 baud with telemetry,
+// 56000 at 1 Mbaud), and avr-gcc 5.4's prologue saves r0, r1 and more registers than the handler
+// needs (~62 cycles with entry and reti; this one ~45). The C equivalent:
+//     const uint8_t tail = g_tx_tail;
+//     if (tail == g_tx_head) { UCSR0B &= ~_BV(UDRIE0); return; }
+//     UDR0 = g_tx_buf[tail];
+//     g_tx_tail = tx_next(tail);
+ISR(ECCB_UART_UDRE_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24\n\t"
+        "in r24, %[sreg]\n\t"
+        "push r24\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "lds r30, %[tail]\n\t"
+        "lds r24, %[head]\n\t"
+        "cp r30, r24\n\t"
+        "breq 1f\n\t"
+        "mov r24, r30\n\t"
+        "ldi r31, 0\n\t"
+        "subi r30, lo8(-(%[buf]))\n\t"
+        "sbci r31, hi8(-(%[buf]))\n\t"
+        "ld r30, Z\n\t"
+        "sts %[udr], r30\n\t"
+        "inc r24\n\t"
+        "cpi r24, %[size]\n\t"
+        "brne 2f\n\t"
+        "clr r24\n\t"
+        "2:\n\t"
+        "sts %[tail], r24\n\t"
+        "rjmp 3f\n\t"
+        "1:\n\t"
+        "lds r24, %[ucsrb]\n\t"
+        "andi r24, %[mask]\n\t"
+        "sts %[ucsrb], r24\n\t"
+        "3:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r24\n\t"
+        "out %[sreg], r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t" ::[sreg] "I"(_SFR_IO_ADDR(SREG)),
+        [tail] "i"(&g_tx_tail), [head] "i"(&g_tx_head), [buf] "i"(g_tx_buf),
+        [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [size] "n"(TX_SIZE),
+        [mask] "n"(0xFF & ~_BV(UDRIE0)));
 }
 
 void serial_init(uint32_t baud, EstopLatch* estop) {
