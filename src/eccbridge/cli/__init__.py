@@ -22,6 +22,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "stop": ("stop", "Stop both wheels of a rig."),
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
     "goto": ("goto", "Drive the body to a target displacement and stop there."),
+    "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
 }
 
