@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from eccbridge.errors import UsageError
 
-from .params import Params
+from .params import FieldSpec, Params, validate_fields
 
 # name -> (unit, description, source, lower bound, bound allowed)
 PLANAR_SPEC: dict[str, tuple[str, str, str, float, bool]] = {
@@ -92,6 +92,9 @@ PLANAR_SPEC: dict[str, tuple[str, str, str, float, bool]] = {
     ),
 }
 
+_FIELDS: FieldSpec = {name: (u, d, lo, inc) for name, (u, d, _src, lo, inc) in PLANAR_SPEC.items()}
+"""The validation view of :data:`PLANAR_SPEC` (without the sources), shared with the 1-D model."""
+
 
 @dataclass(frozen=True, slots=True)
 class PlanarParams:
@@ -126,16 +129,7 @@ class PlanarParams:
     Ic_kg_m2: float = 0.825 * (0.16**2 + 0.13**2) / 12.0
 
     def __post_init__(self) -> None:
-        for name, (unit, _d, _src, low, inclusive) in PLANAR_SPEC.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise UsageError(f"parameter {name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise UsageError(f"parameter {name} must be finite, got {value}")
-            if value < low or (value == low and not inclusive):
-                rel = ">=" if inclusive else ">"
-                raise UsageError(f"parameter {name} must be {rel} {low:g} {unit}, got {value:g}")
-            object.__setattr__(self, name, float(value))
+        validate_fields(self, _FIELDS)
         if self.h1_m <= self.a1_m or self.h2_m <= self.a2_m:
             raise UsageError(
                 "axle heights must exceed the eccentricities (h1_m > a1_m, h2_m > a2_m)"
