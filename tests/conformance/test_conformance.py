@@ -434,8 +434,9 @@ def test_estop_may_overtake_an_outstanding_command(client: RawClient) -> None:
 def test_estop_aborts_a_running_profile(client: RawClient) -> None:
     upload(client, 0, p.ProfileKind.DUTY_TIME, [(0.0, 0.2), (1.0, 0.2)], p.ProfileOption.REPEAT, 10)
     client.ack(p.ProfileStart(1))
+    mark = client.mark()
     client.ack(p.Estop())
-    ev = client.event(p.EventCode.PROFILE_ABORTED, 1.0)
+    ev = client.event(p.EventCode.PROFILE_ABORTED, 1.0, since=mark)  # may precede the ACK
     assert ev is not None and ev.wheel == 0
 
 

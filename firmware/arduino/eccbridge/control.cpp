@@ -113,6 +113,13 @@ float q24_float(int32_t u) {
     if (u == 0) {
         return 0.0f;
     }
+    // At the limit (flat out, a common case): skips the ~60-cycle integer conversion.
+    if (u == Q24_ONE) {
+        return 1.0f;
+    }
+    if (u == -Q24_ONE) {
+        return -1.0f;
+    }
     union {
         float f;
         uint32_t b;

@@ -66,6 +66,9 @@ void device_boot_event(Device* d, uint32_t now_us);
 // first, then every wheel idle (profiles aborted, PID reset). Cheap when there is nothing new;
 // called from every main-loop pass and every tick.
 void device_service_estop(Device* d, uint32_t now_us);
+// Whether the next device_tick() is a telemetry tick (sends or drops a frame): the only ticks
+// that read their LinkStats, so the sketch gathers them only then.
+inline bool device_telemetry_due(const Device* d) { return d->tel_n != 0 && d->tel_countdown == 1; }
 // One control tick starting at t_us with the raw encoder counts read at its start.
 void device_tick(Device* d, uint32_t t_us, const int32_t raw[ECCB_N_WHEELS],
                  const LinkStats& link);

@@ -48,9 +48,11 @@ void loop() {
 #endif
         int32_t raw[ECCB_N_WHEELS];
         encoders_read(raw);
-        LinkStats link;
-        link.rx_errors = (uint16_t)g_dec.errors();
-        link.rx_overflows = serial_rx_overflows();
+        LinkStats link = {0, 0};  // read by telemetry ticks only
+        if (device_telemetry_due(&g_dev)) {
+            link.rx_errors = (uint16_t)g_dec.errors();
+            link.rx_overflows = serial_rx_overflows();
+        }
         device_tick(&g_dev, now, raw, link);
         motors_apply(g_dev.motion.w[0].duty_out, g_dev.motion.w[1].duty_out, g_dev.estop);
         g_dev.sched.finish(micros() - now);
@@ -80,7 +82,13 @@ void loop() {
         }
     }
 
-    device_service_estop(&g_dev, micros());
+    // An ESTOP latched by the receive interrupt while its frame's last bytes still wait in the ring
+    // is reported at the next pass, after the parser has answered the frame: its ACK first, then
+    // EVENT(ESTOP) and the rest (otherwise the order depends on where in the pass the delimiter
+    // arrived). The motors are cut in the interrupt, and every tick services the latch too.
+    if (!serial_rx_pending()) {
+        device_service_estop(&g_dev, micros());
+    }
     g_dev.out.flush_events();
 
 #if !ECCB_TICK_PIN

@@ -35,27 +35,146 @@ inline void step(uint8_t i, uint8_t s, bool reverse) {
 
 #if defined(ECCB_CPU_UNO)
 
-// The port is read once per edge: both channels of a state come from the same instant.
-ISR(INT0_vect) {
-    const uint8_t p = ENC_PORT_READ();
-    step(0, ENC0_STATE(p), ECCB_ENC0_REVERSE);
+// The handlers are in assembly: they run once per encoder edge (~8900 times a second with both
+// motors flat out), and avr-gcc 5.4's prologue saves r0, r1 and every register the C body
+// touches (13 pushes and pops, ~95 cycles per edge with entry and reti; these ~60 and ~80 for
+// PCINT2). The C they replace (the port read once per edge: both channels of a state come from
+// the same instant; PCINT2 serves channel B of both wheels, PD4 and PD7, and steps only a wheel
+// whose state changed, an unchanged one would step by 0):
+//     ISR(INT0_vect) { const uint8_t p = PIND; step(0, ENC0_STATE(p), ECCB_ENC0_REVERSE); }
+//     ISR(INT1_vect) { const uint8_t p = PIND; step(1, ENC1_STATE(p), ECCB_ENC1_REVERSE); }
+//     ISR(PCINT2_vect) {
+//         const uint8_t p = PIND;
+//         const uint8_t s0 = ENC0_STATE(p), s1 = ENC1_STATE(p);
+//         if (s0 != g_state[0]) step(0, s0, ECCB_ENC0_REVERSE);
+//         if (s1 != g_state[1]) step(1, s1, ECCB_ENC1_REVERSE);
+//     }
+// Registers: r24 the new state s, r30 the old one; ECCB_ENC_STEP leaves r24, r25, r30, r31
+// clobbered. The table entry d (-1, 0, 1) is sign-extended into r31 and added to (subtracted
+// from, reversed) the 16-bit accumulator.
+#define ECCB_ENC_STEP(st, acc, rev)          \
+    "lsl r30\n\t"                            \
+    "lsl r30\n\t"                            \
+    "or r30, r24\n\t"                        \
+    "sts %[" st "], r24\n\t"                 \
+    "ldi r31, 0\n\t"                         \
+    "subi r30, lo8(-(%[tab]))\n\t"           \
+    "sbci r31, hi8(-(%[tab]))\n\t"           \
+    "lpm r30, Z\n\t"                         \
+    "mov r31, r30\n\t"                       \
+    "lsl r31\n\t"                            \
+    "sbc r31, r31\n\t"                       \
+    "lds r24, %[" acc "]\n\t"                \
+    "lds r25, %[" acc "]+1\n\t"              \
+    ".if %[" rev "]\n\t"                     \
+    "sub r24, r30\n\t"                       \
+    "sbc r25, r31\n\t"                       \
+    ".else\n\t"                              \
+    "add r24, r30\n\t"                       \
+    "adc r25, r31\n\t"                       \
+    ".endif\n\t"                             \
+    "sts %[" acc "]+1, r25\n\t"              \
+    "sts %[" acc "], r24\n\t"
+
+#define ECCB_ENC_OPERANDS                                                                     \
+    [sreg] "I"(_SFR_IO_ADDR(SREG)), [pin] "I"(_SFR_IO_ADDR(PIND)), [tab] "i"(k_quad),         \
+        [st0] "i"(&g_state[0]), [st1] "i"(&g_state[1]), [acc0] "i"(&g_acc[0]),               \
+        [acc1] "i"(&g_acc[1]), [rev0] "n"(ECCB_ENC0_REVERSE ? 1 : 0),                         \
+        [rev1] "n"(ECCB_ENC1_REVERSE ? 1 : 0)
+
+// Wheel 0: A = PD2 (state bit 1), B = PD4 (bit 0).
+ISR(INT0_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24\n\t"
+        "in r24, %[sreg]\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "in r30, %[pin]\n\t"
+        "mov r24, r30\n\t"
+        "lsr r24\n\t"
+        "andi r24, 2\n\t"
+        "bst r30, 4\n\t"
+        "bld r24, 0\n\t"
+        "lds r30, %[st0]\n\t"
+        ECCB_ENC_STEP("st0", "acc0", "rev0")
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out %[sreg], r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t" ::ECCB_ENC_OPERANDS);
 }
-ISR(INT1_vect) {
-    const uint8_t p = ENC_PORT_READ();
-    step(1, ENC1_STATE(p), ECCB_ENC1_REVERSE);
+
+// Wheel 1: A = PD3 (state bit 1), B = PD7 (bit 0).
+ISR(INT1_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24\n\t"
+        "in r24, %[sreg]\n\t"
+        "push r24\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "in r30, %[pin]\n\t"
+        "mov r24, r30\n\t"
+        "lsr r24\n\t"
+        "lsr r24\n\t"
+        "andi r24, 2\n\t"
+        "bst r30, 7\n\t"
+        "bld r24, 0\n\t"
+        "lds r30, %[st1]\n\t"
+        ECCB_ENC_STEP("st1", "acc1", "rev1")
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r24\n\t"
+        "out %[sreg], r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t" ::ECCB_ENC_OPERANDS);
 }
-// Channel B of both wheels (PD4, PD7) share PCINT2: decode both from one read, stepping only a
-// wheel whose state changed (an unchanged one would step by 0).
-ISR(PCINT2_vect) {
-    const uint8_t p = ENC_PORT_READ();
-    const uint8_t s0 = ENC0_STATE(p);
-    const uint8_t s1 = ENC1_STATE(p);
-    if (s0 != g_state[0]) {
-        step(0, s0, ECCB_ENC0_REVERSE);
-    }
-    if (s1 != g_state[1]) {
-        step(1, s1, ECCB_ENC1_REVERSE);
-    }
+
+// Channel B of both wheels: the port in r23 for both decodings.
+ISR(PCINT2_vect, ISR_NAKED) {
+    asm volatile(
+        "push r24\n\t"
+        "in r24, %[sreg]\n\t"
+        "push r24\n\t"
+        "push r23\n\t"
+        "push r25\n\t"
+        "push r30\n\t"
+        "push r31\n\t"
+        "in r23, %[pin]\n\t"
+        "mov r24, r23\n\t"
+        "lsr r24\n\t"
+        "andi r24, 2\n\t"
+        "bst r23, 4\n\t"
+        "bld r24, 0\n\t"
+        "lds r30, %[st0]\n\t"
+        "cp r24, r30\n\t"
+        "breq 1f\n\t"
+        ECCB_ENC_STEP("st0", "acc0", "rev0")
+        "1:\n\t"
+        "mov r24, r23\n\t"
+        "lsr r24\n\t"
+        "lsr r24\n\t"
+        "andi r24, 2\n\t"
+        "bst r23, 7\n\t"
+        "bld r24, 0\n\t"
+        "lds r30, %[st1]\n\t"
+        "cp r24, r30\n\t"
+        "breq 2f\n\t"
+        ECCB_ENC_STEP("st1", "acc1", "rev1")
+        "2:\n\t"
+        "pop r31\n\t"
+        "pop r30\n\t"
+        "pop r25\n\t"
+        "pop r23\n\t"
+        "pop r24\n\t"
+        "out %[sreg], r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t" ::ECCB_ENC_OPERANDS);
 }
 
 #elif defined(ECCB_CPU_MEGA)

@@ -119,19 +119,80 @@ bool proto_cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t cap, si
 namespace {
 
 // Writes header, payload and CRC at out + 1 and COBS-encodes them in place (the code bytes take
-// the place of the zeros, shifted by one), then appends the delimiter.
+// the place of the zeros, shifted by one), then appends the delimiter. One pass: the CRC is taken
+// while the COBS codes are placed (the CRC's own two bytes then join the COBS pass), which saves a
+// second walk over the frame (~300 AVR cycles per telemetry frame). 8-bit indices: a frame is at
+// most PROTO_MAX_FRAME (64) bytes.
 size_t finish_frame(uint8_t type, uint16_t seq, uint8_t flags, size_t len, uint8_t* out,
                     size_t cap) {
     uint8_t* raw = out + 1;
     raw[0] = type;
     raw[1] = flags;
     proto_put_u16(raw + 2, seq);
-    size_t body = PROTO_HEADER_SIZE + len;
-    proto_put_u16(raw + body, crc16_ccitt(raw, body));
-    size_t raw_len = body + PROTO_CRC_SIZE;
+    const uint8_t body = (uint8_t)(PROTO_HEADER_SIZE + len);
+    const uint8_t raw_len = (uint8_t)(body + PROTO_CRC_SIZE);
     (void)cap;
-    size_t code_pos = 0;
-    for (size_t i = 1; i <= raw_len; ++i) {
+    uint8_t hi = 0xFF;
+    uint8_t lo = 0xFF;
+    uint8_t code_pos = 0;
+    uint8_t i = 1;
+#if defined(__AVR__)
+    // The loop below in assembly (~26 cycles per byte instead of ~35: pointer walk, count down,
+    // crc_step's formula with one temporary). X walks the bytes, Z is out + code_pos.
+    uint8_t* x = out + 1;
+    uint8_t* code = out;
+    uint8_t n = body;  // >= PROTO_HEADER_SIZE: never 0
+    uint8_t b;
+    uint8_t tmp;
+    asm volatile(
+        "1:\n\t"
+        "ld %[b], X+\n\t"
+        "eor %[hi], %[b]\n\t"     // x = hi ^ byte
+        "mov %[t], %[hi]\n\t"
+        "swap %[t]\n\t"
+        "andi %[t], 0x0F\n\t"
+        "eor %[hi], %[t]\n\t"     // x ^= x >> 4
+        "mov %[t], %[hi]\n\t"
+        "swap %[t]\n\t"
+        "andi %[t], 0xF0\n\t"     // x << 4
+        "eor %[lo], %[t]\n\t"     // lo ^ (x << 4)
+        "add %[t], %[t]\n\t"      // (x << 5) & 0xFF
+        "eor %[t], %[hi]\n\t"     // new lo = (x << 5) ^ x
+        "lsr %[hi]\n\t"
+        "lsr %[hi]\n\t"
+        "lsr %[hi]\n\t"
+        "eor %[hi], %[lo]\n\t"    // new hi = lo ^ (x << 4) ^ (x >> 3)
+        "mov %[lo], %[t]\n\t"
+        "tst %[b]\n\t"
+        "brne 2f\n\t"
+        "mov %[t], r26\n\t"       // a zero at X - 1: its code byte at Z gets (X - 1) - Z
+        "sub %[t], r30\n\t"
+        "dec %[t]\n\t"
+        "st Z, %[t]\n\t"
+        "movw r30, r26\n\t"
+        "sbiw r30, 1\n\t"
+        "2:\n\t"
+        "dec %[n]\n\t"
+        "brne 1b\n\t"
+        : [x] "+x"(x), [code] "+z"(code), [n] "+r"(n), [hi] "+r"(hi), [lo] "+r"(lo),
+          [b] "=&r"(b), [t] "=&d"(tmp)
+        :
+        : "memory");
+    code_pos = (uint8_t)(code - out);
+    i = (uint8_t)(body + 1);
+#else
+    for (; i <= body; ++i) {
+        const uint8_t b = out[i];
+        crc_step(&hi, &lo, b);
+        if (b == 0) {
+            out[code_pos] = (uint8_t)(i - code_pos);
+            code_pos = i;
+        }
+    }
+#endif
+    out[i] = lo;  // CRC, little-endian (proto_put_u16)
+    out[i + 1] = hi;
+    for (; i <= raw_len; ++i) {
         if (out[i] == 0) {
             out[code_pos] = (uint8_t)(i - code_pos);
             code_pos = i;
@@ -139,7 +200,7 @@ size_t finish_frame(uint8_t type, uint16_t seq, uint8_t flags, size_t len, uint8
     }
     out[code_pos] = (uint8_t)(raw_len + 1 - code_pos);
     out[raw_len + 1] = 0;
-    return raw_len + 2;
+    return (size_t)raw_len + 2;
 }
 
 // The payload area of a frame being built in `out`, or null if a payload of `len` does not fit.

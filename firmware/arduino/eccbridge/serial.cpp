@@ -69,7 +69,7 @@ ISR(ECCB_UART_RX_vect, __attribute__((flatten))) {
 // Transmit: one byte from the ring per interrupt, or the interrupt off when the ring is empty.
 // In assembly: it runs once per byte sent (8000 times a second at 115200 baud with telemetry,
 // 56000 at 1 Mbaud), and avr-gcc 5.4's prologue saves r0, r1 and more registers than the handler
-// needs (~62 cycles with entry and reti; this one ~45). The C equivalent:
+// needs (~62 cycles with entry and reti; this one ~43). The C equivalent:
 //     const uint8_t tail = g_tx_tail;
 //     if (tail == g_tx_head) { UCSR0B &= ~_BV(UDRIE0); return; }
 //     UDR0 = g_tx_buf[tail];
@@ -97,12 +97,16 @@ ISR(ECCB_UART_UDRE_vect, ISR_NAKED) {
         "clr r24\n\t"
         "2:\n\t"
         "sts %[tail], r24\n\t"
-        "rjmp 3f\n\t"
+        "pop r31\n\t"  // the epilogue twice: no jump on the usual path
+        "pop r30\n\t"
+        "pop r24\n\t"
+        "out %[sreg], r24\n\t"
+        "pop r24\n\t"
+        "reti\n\t"
         "1:\n\t"
         "lds r24, %[ucsrb]\n\t"
         "andi r24, %[mask]\n\t"
         "sts %[ucsrb], r24\n\t"
-        "3:\n\t"
         "pop r31\n\t"
         "pop r30\n\t"
         "pop r24\n\t"
@@ -181,6 +185,8 @@ void serial_write(const uint8_t* data, uint8_t n) {
     g_tx_head = head;
     UCSR0B |= _BV(UDRIE0);
 }
+
+bool serial_rx_pending() { return g_rx_head != g_rx_tail; }
 
 uint16_t serial_rx_overflows() {
     const uint8_t sreg = SREG;

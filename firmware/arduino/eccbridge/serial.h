@@ -21,6 +21,8 @@ int16_t serial_read();
 uint16_t serial_tx_space();
 // Queues n bytes for sending, waiting for room when the ring is full.
 void serial_write(const uint8_t* data, uint8_t n);
+// Whether received bytes wait in the ring.
+bool serial_rx_pending();
 // Received bytes lost to a full ring or a hardware overrun (cumulative, wrapping).
 uint16_t serial_rx_overflows();
 
