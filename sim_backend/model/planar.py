@@ -22,7 +22,9 @@ with (ax, ay) the acceleration of O and eps = theta''):
   indeterminate support problem, i.e. four equally stiff feet under a rigid case whose tilt is
   negligible; with the transversal wheel still and the case symmetric, ``sum_j N_j`` is eq. (2).
 * friction, slip: ``F_j = -mu*N_j*s_j`` with s_j the unit sliding direction of foot j (every foot
-  slides). Friction is linear in N, N is linear in q, so q solves one 5x5 linear system.
+  slides). Friction is linear in N, N is linear in q, so q solves one 5x5 linear system; the
+  wheel rows hold no ay, phi2'' (wheel 1) or ax, phi1'' (wheel 2) terms, so they are solved for
+  the wheel accelerations and substituted, leaving 3x3 in (ax, ay, eps) (Cramer's rule).
 * friction, stick: the body is at rest exactly (X, Y, theta, their rates frozen bit for bit); the
   required friction wrench w = (Px, Py, Lz) is feasible iff ``gamma(w) <= 1``, where gamma is the
   gauge of the set ``{sum_j B_j f_j : |f_j| <= mu N_j}``; ``1/gamma = min h(d)`` over twists d
@@ -45,9 +47,6 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-
-import numpy as np
-import numpy.typing as npt
 
 from eccbridge.errors import ModelError, UsageError
 
@@ -82,7 +81,8 @@ from .dopri import (
 from .motor import check_duty
 from .planar_params import PlanarParams
 
-Vec = npt.NDArray[np.float64]
+Vec = list[float]  # the 10-component state or its derivative, plain floats
+Row = list[float]  # coefficients of one equation, affine in q: (ax, ay, eps, phi1'', phi2'', 1)
 # indices of the state vector
 IX, IY, ITH, IVX, IVY, IW, IP1, IO1, IP2, IO2 = range(10)
 _AX, _AY, _EPS, _P1, _P2, _C = range(6)
@@ -150,8 +150,9 @@ class PlanarRig:
         p = params
         self.params = p
         st = state if state is not None else PlanarState()
-        y = np.array(
-            [
+        y = [
+            float(v)
+            for v in (
                 st.x_m,
                 st.y_m,
                 st.theta_rad,
@@ -162,10 +163,9 @@ class PlanarRig:
                 st.omega1_rad_s,
                 st.phi2_rad,
                 st.omega2_rad_s,
-            ],
-            dtype=np.float64,
-        )
-        if not np.all(np.isfinite(y)) or not math.isfinite(st.t_s):
+            )
+        ]
+        if not all(math.isfinite(v) for v in y) or not math.isfinite(st.t_s):
             raise UsageError("initial planar state must be finite")
         self._y: Vec = y
         self._t = float(st.t_s)
@@ -197,7 +197,27 @@ class PlanarRig:
         self.rejected = 0
         self.max_capture_m_s = 0.0
         self.min_normal_n = math.inf
-        if not (np.all(y[IVX : IW + 1] == 0.0)):
+        # constants of the right-hand side, hoisted out of the hot path
+        self._consts = (
+            p.m_case_kg, p.m1_kg, p.m2_kg, p.a1_m, p.a2_m, p.g_m_s2,
+            p.cx_m, p.cy_m, p.hc_m, p.p1x_m, p.p1y_m, p.h1_m, p.p2x_m, p.p2y_m, p.h2_m,
+            p.Ic_kg_m2,
+        )  # fmt: skip
+        self._mu = p.mu
+        self._k_damp = p.k_n_m_s
+        self._mga1 = p.m1_kg * p.g_m_s2 * p.a1_m
+        self._mga2 = p.m2_kg * p.g_m_s2 * p.a2_m
+        self._j1 = p.m1_kg * p.a1_m**2
+        self._j2 = p.m2_kg * p.a2_m**2
+        self._torque1 = 0.0  # duty * M0 of each motor
+        self._torque2 = 0.0
+        lx2, ly2 = p.foot_dx_m**2, p.foot_dy_m**2
+        # each foot: position (x_j, y_j) and its weights x_j/Lx**2, y_j/Ly**2 in N_j
+        self._feet_w = tuple((fx, fy, fx / lx2, fy / ly2) for fx, fy in self._feet)
+        # error tolerances atol + rtol*scale; positions and angles have fixed scales
+        pos_t, ang_t = atol + rtol * p.a1_m, atol + rtol * 1.0
+        self._sc_fixed = [pos_t, pos_t, ang_t, 0.0, 0.0, 0.0, ang_t, 0.0, ang_t, 0.0]
+        if any(y[IVX : IW + 1]):
             self._stick = False
             self._needs_resolve = False
             self._dref = self._body_twist(y)
@@ -218,7 +238,7 @@ class PlanarRig:
     @property
     def state(self) -> PlanarState:
         """The current state."""
-        y = [float(v) for v in self._y]
+        y = self._y
         return PlanarState(
             self._t, y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], self.mode
         )
@@ -238,6 +258,8 @@ class PlanarRig:
         d1, d2 = check_duty(duty1), check_duty(duty2)
         if d1 != self._d1 or d2 != self._d2:
             self._d1, self._d2 = d1, d2
+            self._torque1 = d1 * self.params.M0_n_m
+            self._torque2 = d2 * self.params.M0_n_m
             self._k1 = None
             if self._stick:
                 self._needs_resolve = True
@@ -281,137 +303,162 @@ class PlanarRig:
         if speed > 0.0:
             self._dref = (ux / speed, uy / speed, w / speed)
 
-    def _affine(self, y: Vec, w: float) -> tuple[Vec, Vec, Vec, Vec, Vec, Vec, Vec, Vec]:
+    def _affine(self, y: Vec, w: float) -> tuple[Row, Row, Row, Row, Row, Row, Row, Row]:
         """Px, Py, Lz, Fz, Mx, My and the two wheel equations, affine in q (6 coefficients).
 
-        ``w`` is the yaw rate in the body's equations (0 in stick).
+        Each is a list ``[c_ax, c_ay, c_eps, c_phi1'', c_phi2'', c_const]`` of plain floats
+        (the horizontal momentum, yaw and tilting balances and the wheels' eq. (1)/(5) rows of
+        the module docstring). ``w`` is the yaw rate in the body's equations (0 in stick).
         """
-        p = self.params
-        g = p.g_m_s2
-        ph1, om1, ph2, om2 = float(y[IP1]), float(y[IO1]), float(y[IP2]), float(y[IO2])
+        (m0, m1, m2, a1, a2, g, cx, cy, hc, p1x, p1y, h1, p2x, p2y, h2, ic) = self._consts
+        ph1, om1, ph2, om2 = y[IP1], y[IO1], y[IP2], y[IO2]
         s1, c1, s2, c2 = math.sin(ph1), math.cos(ph1), math.sin(ph2), math.cos(ph2)
         w2 = w * w
-        px = np.zeros(6)
-        py = np.zeros(6)
-        lz = np.zeros(6)
-        fz = np.zeros(6)
-        mx = np.zeros(6)
-        my = np.zeros(6)
-        lz[_EPS] = p.Ic_kg_m2
-        e1 = np.zeros(6)
-        e2 = np.zeros(6)
-        # (mass, rho_x, rho_y, z, extra_x, extra_y, zdd) of case, wheel 1, wheel 2
-        a1, a2 = p.a1_m, p.a2_m
-        ex1 = np.zeros(6)
-        ex1[_P1] = a1 * c1
-        ex1[_C] = -a1 * s1 * om1 * om1
-        ey1 = np.zeros(6)
-        ey1[_C] = 2.0 * w * a1 * c1 * om1
-        zd1 = np.zeros(6)
-        zd1[_P1] = a1 * s1
-        zd1[_C] = a1 * c1 * om1 * om1
-        ex2 = np.zeros(6)
-        ex2[_C] = -2.0 * w * a2 * c2 * om2
-        ey2 = np.zeros(6)
-        ey2[_P2] = a2 * c2
-        ey2[_C] = -a2 * s2 * om2 * om2
-        zd2 = np.zeros(6)
-        zd2[_P2] = a2 * s2
-        zd2[_C] = a2 * c2 * om2 * om2
-        zero = np.zeros(6)
-        masses = (
-            (p.m_case_kg, p.cx_m, p.cy_m, p.hc_m, zero, zero, zero),
-            (p.m1_kg, p.p1x_m + a1 * s1, p.p1y_m, p.h1_m - a1 * c1, ex1, ey1, zd1),
-            (p.m2_kg, p.p2x_m, p.p2y_m + a2 * s2, p.h2_m - a2 * c2, ex2, ey2, zd2),
-        )
-        acc: list[tuple[Vec, Vec, Vec]] = []
-        for m, rx, ry, z, exx, eyy, zdd in masses:
-            ax = exx.copy()
-            ax[_AX] += 1.0
-            ax[_EPS] -= ry
-            ax[_C] -= w2 * rx
-            ay = eyy.copy()
-            ay[_AY] += 1.0
-            ay[_EPS] += rx
-            ay[_C] -= w2 * ry
-            vert = zdd.copy()
-            vert[_C] += g
-            px += m * ax
-            py += m * ay
-            lz += m * (rx * ay - ry * ax)
-            fz += m * vert
-            mx += m * (ry * vert - z * ay)
-            my += m * (rx * vert - z * ax)
-            acc.append((ax, ay, vert))
-        m1, m2 = p.m1_kg, p.m2_kg
-        torque1 = self._d1 * p.M0_n_m - p.k_n_m_s * om1
-        torque2 = self._d2 * p.M0_n_m - p.k_n_m_s * om2
+        # body-frame accelerations of the case (0) and the two wheel masses (1, 2): ax_i and
+        # ay_i are (ax + extra) - eps*ry_i - w**2*rx_i etc., vertical g + z''; written out
+        # entry by entry below as the sums over the three masses (q-independent parts *c)
+        rx0, ry0, z0 = cx, cy, hc
+        axc0, ayc0, vc0 = -w2 * rx0, -w2 * ry0, g
+        rx1, ry1, z1 = p1x + a1 * s1, p1y, h1 - a1 * c1
+        a1c1, a1s1 = a1 * c1, a1 * s1
+        zdc1 = a1c1 * om1 * om1
+        axc1, ayc1, vc1 = -a1s1 * om1 * om1 - w2 * rx1, 2.0 * w * a1c1 * om1 - w2 * ry1, zdc1 + g
+        rx2, ry2, z2 = p2x, p2y + a2 * s2, h2 - a2 * c2
+        a2c2, a2s2 = a2 * c2, a2 * s2
+        zdc2 = a2c2 * om2 * om2
+        axc2, ayc2, vc2 = -2.0 * w * a2c2 * om2 - w2 * rx2, -a2s2 * om2 * om2 - w2 * ry2, zdc2 + g
+        mtot = m0 + m1 + m2
+        srx = m0 * rx0 + m1 * rx1 + m2 * rx2
+        sry = m0 * ry0 + m1 * ry1 + m2 * ry2
+        sz = m0 * z0 + m1 * z1 + m2 * z2
+        px = [mtot, 0.0, -sry, m1 * a1c1, 0.0, m0 * axc0 + m1 * axc1 + m2 * axc2]
+        py = [0.0, mtot, srx, 0.0, m2 * a2c2, m0 * ayc0 + m1 * ayc1 + m2 * ayc2]
+        lz = [
+            -sry,
+            srx,
+            ic + m0 * (rx0 * rx0 + ry0 * ry0) + m1 * (rx1 * rx1 + ry1 * ry1)
+            + m2 * (rx2 * rx2 + ry2 * ry2),
+            -m1 * ry1 * a1c1,
+            m2 * rx2 * a2c2,
+            m0 * (rx0 * ayc0 - ry0 * axc0) + m1 * (rx1 * ayc1 - ry1 * axc1)
+            + m2 * (rx2 * ayc2 - ry2 * axc2),
+        ]  # fmt: skip
+        fz = [0.0, 0.0, 0.0, m1 * a1s1, m2 * a2s2, m0 * vc0 + m1 * vc1 + m2 * vc2]
+        mx = [
+            0.0,
+            -sz,
+            -(m0 * z0 * rx0 + m1 * z1 * rx1 + m2 * z2 * rx2),
+            m1 * ry1 * a1s1,
+            m2 * (ry2 * a2s2 - z2 * a2c2),
+            m0 * (ry0 * vc0 - z0 * ayc0) + m1 * (ry1 * vc1 - z1 * ayc1)
+            + m2 * (ry2 * vc2 - z2 * ayc2),
+        ]  # fmt: skip
+        my = [
+            -sz,
+            0.0,
+            m0 * z0 * ry0 + m1 * z1 * ry1 + m2 * z2 * ry2,
+            m1 * (rx1 * a1s1 - z1 * a1c1),
+            m2 * rx2 * a2s2,
+            m0 * (rx0 * vc0 - z0 * axc0) + m1 * (rx1 * vc1 - z1 * axc1)
+            + m2 * (rx2 * vc2 - z2 * axc2),
+        ]  # fmt: skip
+        k = self._k_damp
+        torque1 = self._torque1 - k * om1
+        torque2 = self._torque2 - k * om2
         # m_k a_k (t_k . acc_k) - (M_k - m_k g a_k sin phi_k) = 0, acc_k's vertical part is zdd
-        e1 = m1 * a1 * (c1 * acc[1][0] + s1 * zd1)
-        e1[_C] -= torque1 - m1 * g * a1 * s1
-        e2 = m2 * a2 * (c2 * acc[2][1] + s2 * zd2)
-        e2[_C] -= torque2 - m2 * g * a2 * s2
+        ma1, ma2 = m1 * a1, m2 * a2
+        e1 = [
+            ma1 * c1,
+            0.0,
+            -ma1 * c1 * ry1,
+            ma1 * (c1 * a1c1 + s1 * a1s1),
+            0.0,
+            ma1 * (c1 * axc1 + s1 * zdc1) - (torque1 - m1 * g * a1s1),
+        ]
+        e2 = [
+            0.0,
+            ma2 * c2,
+            ma2 * c2 * rx2,
+            0.0,
+            ma2 * (c2 * a2c2 + s2 * a2s2),
+            ma2 * (c2 * ayc2 + s2 * zdc2) - (torque2 - m2 * g * a2s2),
+        ]
         return px, py, lz, fz, mx, my, e1, e2
 
-    def _normals(self, fz: Vec, mx: Vec, my: Vec) -> list[Vec]:
-        lx2, ly2 = self._lx * self._lx, self._ly * self._ly
-        return [0.25 * fz + (fx / lx2) * my + (fy / ly2) * mx for fx, fy in self._feet]
-
     def _slip_rhs(self, y: Vec) -> tuple[Vec, tuple[float, float, float, float]]:
-        p = self.params
-        w = float(y[IW])
+        """Slip: friction ``-mu*N_j*s_j`` on every foot, q from the 5x5 system (module doc)."""
+        w = y[IW]
         px, py, lz, fz, mx, my, e1, e2 = self._affine(y, w)
-        ux, uy, _ = self._body_twist(y)
+        th = y[ITH]
+        c, s = math.cos(th), math.sin(th)
+        vxw, vyw = y[IVX], y[IVY]
+        ux, uy = c * vxw + s * vyw, -s * vxw + c * vyw
         drx, dry, drw = self._dref
         vr = self._v_reg
-        nj = self._normals(fz, mx, my)
-        fx_t = np.zeros(6)
-        fy_t = np.zeros(6)
-        tz_t = np.zeros(6)
-        for (fx, fy), n in zip(self._feet, nj, strict=True):
+        # N_j = Fz/4 + x_j*My/Lx**2 + y_j*Mx/Ly**2, so sum_j k_j N_j needs three weights
+        sx_f = sx_x = sx_y = sy_f = sy_x = sy_y = tz_f = tz_x = tz_y = 0.0
+        for fx, fy, gx, gy in self._feet_w:
             vx = ux - w * fy + vr * (drx - drw * fy)
             vy = uy + w * fx + vr * (dry + drw * fx)
             sp = math.hypot(vx, vy)
             sx, sy = vx / sp, vy / sp
-            fx_t -= (p.mu * sx) * n
-            fy_t -= (p.mu * sy) * n
-            tz_t -= (p.mu * (fx * sy - fy * sx)) * n
-        rows = np.stack((px - fx_t, py - fy_t, lz - tz_t, e1, e2))
-        q = np.linalg.solve(rows[:, :5], -rows[:, 5])
-        qa = np.append(q, 1.0)
-        c, s = math.cos(y[ITH]), math.sin(y[ITH])
-        dy = np.array(
-            [
-                y[IVX],
-                y[IVY],
-                y[IW],
-                c * q[0] - s * q[1],
-                s * q[0] + c * q[1],
-                q[2],
-                y[IO1],
-                q[3],
-                y[IO2],
-                q[4],
-            ]
-        )
-        nv = tuple(float(v @ qa) for v in nj)
-        return dy, (nv[0], nv[1], nv[2], nv[3])
+            tz = fx * sy - fy * sx
+            sx_f += sx
+            sx_x += sx * gx
+            sx_y += sx * gy
+            sy_f += sy
+            sy_x += sy * gx
+            sy_y += sy * gy
+            tz_f += tz
+            tz_x += tz * gx
+            tz_y += tz * gy
+        mu = self._mu
+        sx_f, sy_f, tz_f = 0.25 * mu * sx_f, 0.25 * mu * sy_f, 0.25 * mu * tz_f
+        sx_x, sy_x, tz_x = mu * sx_x, mu * sy_x, mu * tz_x
+        sx_y, sy_y, tz_y = mu * sx_y, mu * sy_y, mu * tz_y
+        r0 = [a + sx_f * f + sx_x * b + sx_y * d for a, f, b, d in zip(px, fz, my, mx, strict=True)]
+        r1 = [a + sy_f * f + sy_x * b + sy_y * d for a, f, b, d in zip(py, fz, my, mx, strict=True)]
+        r2 = [a + tz_f * f + tz_x * b + tz_y * d for a, f, b, d in zip(lz, fz, my, mx, strict=True)]
+        # block structure: wheel 1's row has no ay, phi2'' terms and wheel 2's no ax, phi1'';
+        # solve each for its wheel's acceleration (coefficient m_k a_k**2 > 0) and substitute,
+        # leaving a 3x3 system in (ax, ay, eps)
+        i1, i2 = 1.0 / e1[_P1], 1.0 / e2[_P2]
+        b1x, b1e, b1c = e1[_AX] * i1, e1[_EPS] * i1, e1[_C] * i1  # phi1'' = -(b1x ax + ...)
+        b2y, b2e, b2c = e2[_AY] * i2, e2[_EPS] * i2, e2[_C] * i2
+        rows = [
+            (
+                r[0] - r[3] * b1x,
+                r[1] - r[4] * b2y,
+                r[2] - r[3] * b1e - r[4] * b2e,
+                r[5] - r[3] * b1c - r[4] * b2c,
+            )
+            for r in (r0, r1, r2)
+        ]
+        q0, q1, q2 = _solve3(rows[0], rows[1], rows[2])
+        q = [q0, q1, q2, -(b1x * q0 + b1e * q2 + b1c), -(b2y * q1 + b2e * q2 + b2c)]
+        q0, q1, q2, q3, q4 = q
+        dy = [vxw, vyw, w, c * q0 - s * q1, s * q0 + c * q1, q2, y[IO1], q3, y[IO2], q4]
+        return dy, self._normals_at(fz, mx, my, q)
+
+    def _normals_at(self, fz: Row, mx: Row, my: Row, q: Row) -> tuple[float, float, float, float]:
+        """The four N_j (linear law of the module docstring) at the accelerations ``q``."""
+        q0, q1, q2, q3, q4 = q
+        ffz = fz[0] * q0 + fz[1] * q1 + fz[2] * q2 + fz[3] * q3 + fz[4] * q4 + fz[5]
+        fmx = mx[0] * q0 + mx[1] * q1 + mx[2] * q2 + mx[3] * q3 + mx[4] * q4 + mx[5]
+        fmy = my[0] * q0 + my[1] * q1 + my[2] * q2 + my[3] * q3 + my[4] * q4 + my[5]
+        n = [0.25 * ffz + gx * fmy + gy * fmx for _fx, _fy, gx, gy in self._feet_w]
+        return n[0], n[1], n[2], n[3]
 
     def _stick_pdd(self, y: Vec) -> tuple[float, float]:
-        p = self.params
-        ph1, om1, ph2, om2 = float(y[IP1]), float(y[IO1]), float(y[IP2]), float(y[IO2])
-        t1 = self._d1 * p.M0_n_m - p.k_n_m_s * om1 - p.m1_kg * p.g_m_s2 * p.a1_m * math.sin(ph1)
-        t2 = self._d2 * p.M0_n_m - p.k_n_m_s * om2 - p.m2_kg * p.g_m_s2 * p.a2_m * math.sin(ph2)
-        return t1 / (p.m1_kg * p.a1_m**2), t2 / (p.m2_kg * p.a2_m**2)
+        """Wheel accelerations with the case at rest: eq. (1) for a fixed axle."""
+        k = self._k_damp
+        t1 = self._torque1 - k * y[IO1] - self._mga1 * math.sin(y[IP1])
+        t2 = self._torque2 - k * y[IO2] - self._mga2 * math.sin(y[IP2])
+        return t1 / self._j1, t2 / self._j2
 
     def _stick_rhs(self, y: Vec) -> Vec:
         p1, p2 = self._stick_pdd(y)
-        dy = np.zeros(10)
-        dy[IP1] = y[IO1]
-        dy[IO1] = p1
-        dy[IP2] = y[IO2]
-        dy[IO2] = p2
-        return dy
+        return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, y[IO1], p1, y[IO2], p2]
 
     def _stick_load(
         self, y: Vec
@@ -419,10 +466,13 @@ class PlanarRig:
         """Required friction wrench (Px, Py, Lz) and the normal forces with the body at rest."""
         px, py, lz, fz, mx, my, _e1, _e2 = self._affine(y, 0.0)
         p1, p2 = self._stick_pdd(y)
-        qa = np.array([0.0, 0.0, 0.0, p1, p2, 1.0])
-        nj = self._normals(fz, mx, my)
-        n = tuple(float(v @ qa) for v in nj)
-        return (float(px @ qa), float(py @ qa), float(lz @ qa)), (n[0], n[1], n[2], n[3])
+        q = [0.0, 0.0, 0.0, p1, p2]
+        wr = (
+            px[3] * p1 + px[4] * p2 + px[5],
+            py[3] * p1 + py[4] * p2 + py[5],
+            lz[3] * p1 + lz[4] * p2 + lz[5],
+        )
+        return wr, self._normals_at(fz, mx, my, q)
 
     def gauge(
         self, wrench: tuple[float, float, float], normals: tuple[float, float, float, float]
@@ -460,10 +510,9 @@ class PlanarRig:
                 g22 += cj * (fx * fx + fy * fy)
                 g02 -= cj * fy
                 g12 += cj * fx
-            gm = np.array([[g00, 0.0, g02], [0.0, g11, g12], [g02, g12, g22]])
-            dn = np.linalg.solve(gm, np.array([wx, wy, wz]))
-            dw = float(dn[0] * wx + dn[1] * wy + dn[2] * wz)
-            d = (float(dn[0]) / dw, float(dn[1]) / dw, float(dn[2]) / dw)
+            dn = _solve3((g00, 0.0, g02, -wx), (0.0, g11, g12, -wy), (g02, g12, g22, -wz))
+            dw = dn[0] * wx + dn[1] * wy + dn[2] * wz
+            d = (dn[0] / dw, dn[1] / dw, dn[2] / dw)
             h = sum(
                 mu * n * math.hypot(d[0] - fy * d[2], d[1] + fx * d[2])
                 for (fx, fy), n in zip(self._feet, normals, strict=True)
@@ -497,25 +546,43 @@ class PlanarRig:
         return self._slip_rhs(y)[0]
 
     def _step(self, y: Vec, h: float, k1: Vec) -> tuple[Vec, Vec, float]:
+        """One Dormand-Prince 5(4) step on plain float lists: (y5, k7 = f(y5), error norm)."""
         f = self._rhs
-        k2 = f(y + h * (A21 * k1))
-        k3 = f(y + h * (A31 * k1 + A32 * k2))
-        k4 = f(y + h * (A41 * k1 + A42 * k2 + A43 * k3))
-        k5 = f(y + h * (A51 * k1 + A52 * k2 + A53 * k3 + A54 * k4))
-        k6 = f(y + h * (A61 * k1 + A62 * k2 + A63 * k3 + A64 * k4 + A65 * k5))
-        y5 = y + h * (B1 * k1 + B3 * k3 + B4 * k4 + B5 * k5 + B6 * k6)
+        z = zip
+        k2 = f([u + h * (A21 * a) for u, a in z(y, k1)])
+        k3 = f([u + h * (A31 * a + A32 * b) for u, a, b in z(y, k1, k2)])
+        k4 = f([u + h * (A41 * a + A42 * b + A43 * c) for u, a, b, c in z(y, k1, k2, k3)])
+        k5 = f(
+            [
+                u + h * (A51 * a + A52 * b + A53 * c + A54 * d)
+                for u, a, b, c, d in z(y, k1, k2, k3, k4)
+            ]
+        )
+        k6 = f(
+            [
+                u + h * (A61 * a + A62 * b + A63 * c + A64 * d + A65 * e)
+                for u, a, b, c, d, e in z(y, k1, k2, k3, k4, k5)
+            ]
+        )
+        y5 = [
+            u + h * (B1 * a + B3 * c + B4 * d + B5 * e + B6 * g)
+            for u, a, c, d, e, g in z(y, k1, k3, k4, k5, k6)
+        ]
         k7 = f(y5)
-        err_v = h * (E1 * k1 + E3 * k3 + E4 * k4 + E5 * k5 + E6 * k6 + E7 * k7)
-        sc = np.empty(10)
-        a1 = self.params.a1_m
-        vsc = math.hypot(float(y[IVX]), float(y[IVY])) + self._xi * abs(float(y[IO1]))
-        sc[IX] = sc[IY] = a1
-        sc[ITH] = sc[IP1] = sc[IP2] = 1.0
-        sc[IVX] = sc[IVY] = vsc
-        sc[IW] = vsc / self._r_feet
-        sc[IO1] = abs(float(y[IO1])) + 1.0
-        sc[IO2] = abs(float(y[IO2])) + 1.0
-        err = float(np.max(np.abs(err_v) / (self._atol + self._rtol * sc)))
+        vsc = math.hypot(y[IVX], y[IVY]) + self._xi * abs(y[IO1])
+        tol = self._atol
+        rt = self._rtol
+        sc = self._sc_fixed
+        sc[IVX] = sc[IVY] = tol + rt * vsc
+        sc[IW] = tol + rt * (vsc / self._r_feet)
+        sc[IO1] = tol + rt * (abs(y[IO1]) + 1.0)
+        sc[IO2] = tol + rt * (abs(y[IO2]) + 1.0)
+        err = max(
+            [
+                abs(h * (E1 * a + E3 * c + E4 * d + E5 * e + E6 * g + E7 * o)) / t
+                for a, c, d, e, g, o, t in z(k1, k3, k4, k5, k6, k7, sc)
+            ]
+        )
         if self._stick:
             y5[: IW + 1] = y[: IW + 1]  # the body does not move at all
         return y5, k7, err
@@ -539,7 +606,7 @@ class PlanarRig:
         self._stick = False
         self._dref = (-d[0], -d[1], -d[2])
         self._normalise_dref()
-        self._y[IVX : IW + 1] = 0.0
+        self._y[IVX : IW + 1] = _REST
         self.transition_count += 1
         self._k1 = None
 
@@ -597,17 +664,17 @@ class PlanarRig:
                 continue
             ref = (
                 self._ref_world()
-                if n_fresh == 0 and not np.any(y[IVX : IW + 1])
+                if n_fresh == 0 and not any(y[IVX : IW + 1])
                 else self._twist_world(y)
             )
             g_end = _dot(self._twist_world(y5), ref)
             if g_end <= 0.0:
-                if not np.any(y[IVX : IW + 1]):
+                if not any(y[IVX : IW + 1]):
                     # the slide does not develop in this step: shorter steps, else a graze
                     self._h = h / 8.0
                     if self._h < 1e-9:
                         self._stick = True
-                        self._y[IVX : IW + 1] = 0.0
+                        self._y[IVX : IW + 1] = _REST
                         self._k1 = None
                         self._h = 1e-4
                         self.transition_count += 1
@@ -626,7 +693,7 @@ class PlanarRig:
                 along = _dot(tw, ref) / rn
                 perp = math.sqrt(max(0.0, _dot(tw, tw) - along * along))
                 self.max_capture_m_s = max(self.max_capture_m_s, perp)
-                self._y[IVX : IW + 1] = 0.0
+                self._y[IVX : IW + 1] = _REST
                 self._needs_resolve = True
                 n_fresh = 0
                 continue
@@ -640,13 +707,13 @@ class PlanarRig:
                 # decay exponentially; the body is put at rest and the cone decides
                 self.max_capture_m_s = max(self.max_capture_m_s, speed)
                 self.captures += 1
-                self._y[IVX : IW + 1] = 0.0
+                self._y[IVX : IW + 1] = _REST
                 self._needs_resolve = True
                 n_fresh = 0
 
     def _holds_at_rest(self) -> bool:
         yy = self._y.copy()
-        yy[IVX : IW + 1] = 0.0
+        yy[IVX : IW + 1] = _REST
         return self._stick_sigma(yy)[0] >= 0.0
 
     def _max_foot_speed(self, y: Vec) -> float:
@@ -689,6 +756,31 @@ class PlanarRig:
                     glo *= 0.5
                 side = -1
         return hi
+
+
+_REST = (0.0, 0.0, 0.0)  # a body twist at rest, for slice assignment
+
+
+def _solve3(
+    r0: tuple[float, float, float, float],
+    r1: tuple[float, float, float, float],
+    r2: tuple[float, float, float, float],
+) -> tuple[float, float, float]:
+    """q with ``sum_k r_i[k]*q_k + r_i[3] = 0`` for a 3x3 system, by Cramer's rule."""
+    a00, a01, a02, b0 = r0
+    a10, a11, a12, b1 = r1
+    a20, a21, a22, b2 = r2
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if det == 0.0 or not math.isfinite(det):
+        raise ModelError("planar model: singular equations of motion")
+    inv = -1.0 / det
+    x0 = (b0 * c00 + a01 * (b2 * a12 - b1 * a22) + a02 * (b1 * a21 - b2 * a11)) * inv
+    x1 = (a00 * (b1 * a22 - b2 * a12) + b0 * c01 + a02 * (b2 * a10 - b1 * a20)) * inv
+    x2 = (a00 * (b2 * a11 - b1 * a21) + a01 * (b1 * a20 - b2 * a10) + b0 * c02) * inv
+    return x0, x1, x2
 
 
 def _dot(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
