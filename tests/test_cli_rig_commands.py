@@ -73,3 +73,14 @@ def test_failures_are_one_line_with_their_exit_code(tmp_path: Path) -> None:
     assert code == 3 and "lost sim://" in err and "Traceback" not in err
     rows = (tmp_path / "x.csv").read_text().splitlines()
     assert len(rows) > 10
+
+
+def test_unwritable_csv_is_one_line_exit_2(tmp_path: Path) -> None:
+    bad = str(tmp_path / "no" / "such" / "dir.csv")
+    for args in (
+        ("run", "--port", SIM, "--profile", "w0=duty:0.5@1s", "--csv", bad, "--no-progress"),
+        ("goto", "--port", SIM, "--target", "0.01", "--csv", bad, "--no-progress"),
+    ):
+        code, _, err = invoke(*args)
+        assert code == 2, (args, err)
+        assert err.startswith(f"eccbridge: error: cannot write {bad}") and err.count("\n") == 1

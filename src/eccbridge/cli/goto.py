@@ -104,10 +104,7 @@ def command(
         require_pose_source(rig)
         assert rig.info is not None
         if csv_path is not None:
-            try:
-                csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
-            except OSError as exc:
-                raise UsageError(f"cannot write {csv_path}: {exc.strerror or exc}") from None
+            csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
             rig.add_listener(csv)
         shown = [-PROGRESS_EVERY_S]
         start: list[float] = []

@@ -21,7 +21,6 @@ from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
-from eccbridge.errors import UsageError
 from eccbridge.recording import CsvWriter
 from eccbridge.rig import Rig, Sample
 
@@ -136,10 +135,7 @@ def command(
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
-            try:
-                csv = CsvWriter(csv_path, truth=truth)
-            except OSError as exc:
-                raise UsageError(f"cannot write {csv_path}: {exc.strerror or exc}") from None
+            csv = CsvWriter(csv_path, truth=truth)
         recording = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
+from eccbridge.errors import UsageError
 from eccbridge.rig.samples import Sample
 
 BASE_COLUMNS = (
@@ -28,14 +29,20 @@ def _f(x: float) -> str:
 
 
 class CsvWriter:
-    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns)."""
+    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns).
+
+    A path that cannot be opened is a :class:`UsageError` naming it, for every command alike.
+    """
 
     def __init__(self, path: Path, *, truth: bool = False, flush_s: float = 0.1) -> None:
         self.path = path
         self.truth = truth
         self.flush_s = flush_s
         self.rows = 0
-        self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
+        try:
+            self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
+        except OSError as exc:
+            raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
         columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
         self._file.write(",".join(columns) + "\n")
         self._last_flush = time.monotonic()
