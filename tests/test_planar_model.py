@@ -146,10 +146,98 @@ def test_lift_off_is_an_error() -> None:
         PlanarRig(pp, max_steps=50000).advance(2.0, 1.0)
 
 
-def test_unmodelled_pivot_is_reported_not_skipped() -> None:
-    # the transversal wheel on glass drives a slide towards a pivot (not modelled): the run must
-    # end with a ModelError naming the cause, never silently jump over time
-    rig = PlanarRig(PlanarParams(mu=0.52), max_steps=40000)
-    with pytest.raises(ModelError, match=r"Zeno|pivot"):
-        rig.advance(1.0, 0.0, 1.0)
-    assert rig.t_s < 1.0
+# Measured error of the regularisation (docs/planar-model.md): the default v_reg = 1e-4 m/s
+# against 1e-6 m/s, transversal wheel at duty 1 for 2 s: about 1e-6 m and 2e-3 degrees.
+REG_TOL_M = 5e-6
+REG_TOL_DEG = 0.01
+
+
+def _transversal(mu: float, duration_s: float, **kw: float) -> PlanarRig:
+    rig = PlanarRig(PlanarParams(mu=mu), **kw)  # type: ignore[arg-type]
+    rig.advance(duration_s, 0.0, 1.0)
+    return rig
+
+
+@pytest.mark.parametrize("mu", [0.31, 0.52])
+def test_regularisation_error_is_small(mu: float) -> None:
+    coarse = _transversal(mu, 2.0).state
+    fine = _transversal(mu, 2.0, v_reg_m_s=1e-6).state
+    assert abs(fine.theta_rad) > math.radians(5.0)  # it turned
+    assert abs(coarse.x_m - fine.x_m) < REG_TOL_M
+    assert abs(coarse.y_m - fine.y_m) < REG_TOL_M
+    assert abs(math.degrees(coarse.theta_rad - fine.theta_rad)) < REG_TOL_DEG
+
+
+def test_rotation_falls_as_friction_rises() -> None:
+    # the paper's Fig. 4: the transversal wheel turns the case less on rougher surfaces
+    turned = [abs(_transversal(mu, 2.0).state.theta_rad) for mu in (0.31, 0.52)]
+    assert turned[0] > 1.5 * turned[1] > 0.0
+
+
+def test_pivot_foot_does_not_move_and_its_friction_stays_in_the_cone() -> None:
+    rig = PlanarRig(PlanarParams(mu=0.52))
+    seen = 0
+    foot_at: tuple[float, float] | None = None
+    while rig.t_s < 2.0:
+        st = rig.advance(0.001, 0.0, 1.0)
+        if st.mode is not PlanarMode.PIVOT:
+            foot_at = None
+            continue
+        seen += 1
+        j = rig._pivot
+        fx, fy = rig._feet[j]
+        c, s = math.cos(st.theta_rad), math.sin(st.theta_rad)
+        here = (st.x_m + c * fx - s * fy, st.y_m + s * fx + c * fy)
+        if foot_at is None:
+            foot_at = here
+        assert math.dist(here, foot_at) < 1e-15
+        vx, vy = rig._foot_world_velocity(rig._y, fx, fy)
+        assert math.hypot(vx, vy) < 1e-15
+        _dy, f_x, f_y, n = rig._pivot_solve(rig._y, j, rig._pivot_sense)
+        assert math.hypot(f_x, f_y) <= rig.params.mu * n[j] * (1.0 + 1e-9)
+    assert seen > 50  # on glass the case turns about one foot for a good part of the run
+    assert rig.pivots > 3 and rig.pivot_time_s > 0.05
+
+
+def test_pivot_equations_against_a_full_linear_solve() -> None:
+    # the pivot's elimination (yaw about foot j, then the momentum rows for its friction)
+    # against numpy solving all seven unknowns (ax, ay, eps, phi1'', phi2'', f_jx, f_jy) at once
+    rig = PlanarRig(PlanarParams(mu=0.4, p2y_m=0.01, cy_m=0.004))
+    y = [0.0, 0.0, 0.3, 0.0, 0.0, -0.7, 1.1, 9.0, -2.0, 12.0]
+    mu = rig.params.mu
+    for j in range(4):
+        for sense in (1.0, -1.0):
+            dy, f_x, f_y, n = rig._pivot_solve(y, j, sense)
+            px, py, lz, fz, mx, my, e1, e2 = rig._affine(y, y[5])
+            jx, jy = rig._feet[j]
+            # friction of the other feet: -mu*N_i*s_i, N_i linear in q (the linear law)
+            lx2, ly2 = rig._lx**2, rig._ly**2
+            fr = np.zeros((3, 6))
+            for fx, fy in rig._feet:
+                if (fx, fy) == (jx, jy):
+                    continue
+                dxy = np.array([fx - jx, fy - jy])
+                sdir = sense * np.array([-dxy[1], dxy[0]]) / np.linalg.norm(dxy)
+                n_row = np.array(fz) / 4 + fx * np.array(my) / lx2 + fy * np.array(mx) / ly2
+                fr[0] -= mu * sdir[0] * n_row
+                fr[1] -= mu * sdir[1] * n_row
+                fr[2] -= mu * (fx * sdir[1] - fy * sdir[0]) * n_row
+            lhs = [np.array(px) - fr[0], np.array(py) - fr[1], np.array(lz) - fr[2]]
+            a = np.zeros((7, 7))
+            b = np.zeros(7)
+            for k, row in enumerate(lhs):  # row . q + const - (foot j's friction terms) = 0
+                a[k, :5], b[k] = row[:5], -row[5]
+            a[0, 5] = -1.0
+            a[1, 6] = -1.0
+            a[2, 5], a[2, 6] = jy, -jx
+            for k, row in enumerate((e1, e2), start=3):
+                a[k, :5], b[k] = row[:5], -row[5]
+            w2 = y[5] ** 2  # kinematics: O turns about foot j
+            a[5, 0], a[5, 2], b[5] = 1.0, -jy, w2 * jx
+            a[6, 1], a[6, 2], b[6] = 1.0, jx, w2 * jy
+            sol = np.linalg.solve(a, b)
+            assert dy[5] == pytest.approx(sol[2], rel=1e-9, abs=1e-9)
+            assert dy[7] == pytest.approx(sol[3], rel=1e-9, abs=1e-9)
+            assert dy[9] == pytest.approx(sol[4], rel=1e-9, abs=1e-9)
+            assert (f_x, f_y) == pytest.approx((sol[5], sol[6]), rel=1e-9, abs=1e-9)
+            assert sum(n) > 0.0

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from eccbridge.errors import ModelError, UsageError
@@ -89,10 +90,11 @@ _AX, _AY, _EPS, _P1, _P2, _C = range(6)
 
 
 class PlanarMode(enum.Enum):
-    """Contact mode of the body: all feet at rest, or all sliding."""
+    """Contact mode of the body: all feet at rest, all sliding, or turning about one foot."""
 
     STICK = "stick"
     SLIP = "slip"
+    PIVOT = "pivot"
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,7 +144,7 @@ class PlanarRig:
         rtol: float = 1e-8,
         atol: float = 1e-10,
         max_step_s: float = 0.01,
-        v_reg_m_s: float = 1e-7,
+        v_reg_m_s: float = 1e-4,
         max_steps: int | None = None,
     ) -> None:
         if not (rtol > 0.0 and atol > 0.0 and max_step_s > 0.0 and v_reg_m_s > 0.0):
@@ -173,7 +175,6 @@ class PlanarRig:
         self._h = min(1e-3, max_step_s)
         self._h_max = max_step_s
         self._v_reg = v_reg_m_s
-        self._v_cap = 2.0 * v_reg_m_s
         self._max_steps = max_steps
         self._burst_t0 = -math.inf
         self._burst_n0 = 0
@@ -189,8 +190,19 @@ class PlanarRig:
         self._needs_resolve = True
         # remembered slide direction: body-frame twist (vx, vy, wz), feet speeds of order 1
         self._dref = (1.0, 0.0, 0.0)
+        self._reg_feet: tuple[tuple[float, float], ...] = ((0.0, 0.0),) * 4
         self._gauge_d: tuple[float, float, float] | None = None
         self._k1: Vec | None = None
+        self._last_friction_body = (0.0, 0.0)
+        self._gauge_foot = -1  # the foot the friction power's minimiser turns about, or -1
+        self._pivot = -1  # the foot the body turns about, or -1
+        self._pivot_sense = 1.0
+        self._pivot_xy = (0.0, 0.0)
+        self._n_fresh = 0
+        self._graze_pending = False
+        self.grazes = 0
+        self.pivots = 0
+        self.pivot_time_s = 0.0
         self.stick_time_s = 0.0
         self.transition_count = 0
         self.steps = 0
@@ -214,14 +226,14 @@ class PlanarRig:
         lx2, ly2 = p.foot_dx_m**2, p.foot_dy_m**2
         # each foot: position (x_j, y_j) and its weights x_j/Lx**2, y_j/Ly**2 in N_j
         self._feet_w = tuple((fx, fy, fx / lx2, fy / ly2) for fx, fy in self._feet)
+        self._pivot_sums = self._pivot_tables()
         # error tolerances atol + rtol*scale; positions and angles have fixed scales
         pos_t, ang_t = atol + rtol * p.a1_m, atol + rtol * 1.0
         self._sc_fixed = [pos_t, pos_t, ang_t, 0.0, 0.0, 0.0, ang_t, 0.0, ang_t, 0.0]
         if any(y[IVX : IW + 1]):
             self._stick = False
             self._needs_resolve = False
-            self._dref = self._body_twist(y)
-            self._normalise_dref()
+            self._set_dref(self._body_twist(y))
 
     # ------------------------------------------------------------------ public API
 
@@ -233,7 +245,9 @@ class PlanarRig:
     @property
     def mode(self) -> PlanarMode:
         """Current contact mode."""
-        return PlanarMode.STICK if self._stick else PlanarMode.SLIP
+        if self._stick:
+            return PlanarMode.STICK
+        return PlanarMode.PIVOT if self._pivot >= 0 else PlanarMode.SLIP
 
     @property
     def state(self) -> PlanarState:
@@ -247,9 +261,26 @@ class PlanarRig:
         """The four feet's normal forces now (front-left, front-right, rear-left, rear-right)."""
         if self._stick:
             _w, n = self._stick_load(self._y)
+        elif self._pivot >= 0:
+            n = self._pivot_solve(self._y, self._pivot, self._pivot_sense)[3]
         else:
             _dy, n = self._slip_rhs(self._y)
         return n
+
+    def contact_forces(self) -> tuple[float, float, float]:
+        """``(N, Fx, Fy)``: the total normal force and the total friction force in world axes.
+
+        The friction is what the horizontal momentum balance requires of the floor (eq. 1's
+        first line in the plane), so it holds in every contact mode.
+        """
+        y = self._y
+        if self._stick:
+            (px, py, _lz), n = self._stick_load(y)
+        else:
+            n = self.normal_forces()
+            px, py = self._last_friction_body
+        c, s = math.cos(y[ITH]), math.sin(y[ITH])
+        return sum(n), c * px - s * py, s * px + c * py
 
     def advance(self, dt_s: float, duty1: float, duty2: float = 0.0) -> PlanarState:
         """Integrate over ``dt_s`` seconds with the motors at the two duties (signed, [-1, 1])."""
@@ -297,11 +328,29 @@ class PlanarRig:
         c, s = math.cos(y[ITH]), math.sin(y[ITH])
         return (c * y[IVX] + s * y[IVY], -s * y[IVX] + c * y[IVY], float(y[IW]))
 
-    def _normalise_dref(self) -> None:
-        ux, uy, w = self._dref
+    def _set_dref(
+        self,
+        dref: tuple[float, float, float],
+        foot: int = -1,
+        foot_dir: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        """Remember the slide's direction: the twist ``dref`` (body axes) and, per foot, the
+        unit direction of its velocity in it, times v_reg (the regularisation's offsets).
+
+        ``foot`` (at rest in ``dref``, leaving a pivot) slides along ``foot_dir`` instead.
+        """
+        ux, uy, w = dref
         speed = max(math.hypot(ux - w * fy, uy + w * fx) for fx, fy in self._feet)
         if speed > 0.0:
-            self._dref = (ux / speed, uy / speed, w / speed)
+            ux, uy, w = ux / speed, uy / speed, w / speed
+        self._dref = (ux, uy, w)
+        vr = self._v_reg
+        offsets = []
+        for i, (fx, fy) in enumerate(self._feet):
+            vx, vy = foot_dir if i == foot else (ux - w * fy, uy + w * fx)
+            sp = math.hypot(vx, vy)
+            offsets.append((vr * vx / sp, vr * vy / sp) if sp > 0.0 else (0.0, 0.0))
+        self._reg_feet = tuple(offsets)
 
     def _affine(self, y: Vec, w: float) -> tuple[Row, Row, Row, Row, Row, Row, Row, Row]:
         """Px, Py, Lz, Fz, Mx, My and the two wheel equations, affine in q (6 coefficients).
@@ -393,14 +442,13 @@ class PlanarRig:
         c, s = math.cos(th), math.sin(th)
         vxw, vyw = y[IVX], y[IVY]
         ux, uy = c * vxw + s * vyw, -s * vxw + c * vyw
-        drx, dry, drw = self._dref
         vr = self._v_reg
         # N_j = Fz/4 + x_j*My/Lx**2 + y_j*Mx/Ly**2, so sum_j k_j N_j needs three weights
         sx_f = sx_x = sx_y = sy_f = sy_x = sy_y = tz_f = tz_x = tz_y = 0.0
-        for fx, fy, gx, gy in self._feet_w:
-            vx = ux - w * fy + vr * (drx - drw * fy)
-            vy = uy + w * fx + vr * (dry + drw * fx)
-            sp = math.hypot(vx, vy)
+        for (fx, fy, gx, gy), (ox, oy) in zip(self._feet_w, self._reg_feet, strict=True):
+            vx = ux - w * fy + ox
+            vy = uy + w * fx + oy
+            sp = max(math.hypot(vx, vy), vr)
             sx, sy = vx / sp, vy / sp
             tz = fx * sy - fy * sx
             sx_f += sx
@@ -438,6 +486,7 @@ class PlanarRig:
         q = [q0, q1, q2, -(b1x * q0 + b1e * q2 + b1c), -(b2y * q1 + b2e * q2 + b2c)]
         q0, q1, q2, q3, q4 = q
         dy = [vxw, vyw, w, c * q0 - s * q1, s * q0 + c * q1, q2, y[IO1], q3, y[IO2], q4]
+        self._last_friction_body = (_row_at(px, q), _row_at(py, q))
         return dy, self._normals_at(fz, mx, my, q)
 
     def _normals_at(self, fz: Row, mx: Row, my: Row, q: Row) -> tuple[float, float, float, float]:
@@ -520,7 +569,22 @@ class PlanarRig:
             if h_old - h <= 1e-14 * h:
                 break
             h_old = h
-        self._gauge_d = d
+        self._gauge_d = d  # the warm start stays off the kinks, where its weights blow up
+        # the minimiser may be a turn about one foot (a kink of h, where Weiszfeld's iteration
+        # converges slowly): the four pivot twists with d.w = 1, evaluated exactly
+        self._gauge_foot = -1
+        for j, (jx, jy) in enumerate(self._feet):
+            dw = jy * wx - jx * wy + wz
+            if dw == 0.0:
+                continue
+            om = 1.0 / dw
+            hj = abs(om) * sum(
+                mu * n * math.hypot(fx - jx, fy - jy)
+                for (fx, fy), n in zip(self._feet, normals, strict=True)
+            )
+            if hj <= h * (1.0 + 1e-9):
+                h, d = hj, (om * jy, -om * jx, om)
+                self._gauge_foot = j
         return 1.0 / h, d
 
     def _stick_sigma(self, y: Vec) -> tuple[float, tuple[float, float, float]]:
@@ -538,11 +602,136 @@ class PlanarRig:
                 "(lift-off; not modelled)"
             )
 
+    # ------------------------------------------------------------------ pivot
+
+    def _pivot_tables(self) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]:
+        """Per pivot foot j and sense (+, -): the other feet's friction sums of :meth:`_slip_rhs`.
+
+        Turning about foot j at rate w, foot i moves along ``sign(w) * z x (r_i - r_j)``: its
+        direction is fixed in the body, so the weighted sums are constants.
+        """
+        mu = self._mu
+        tables = []
+        for jx, jy in self._feet:
+            per_sense = []
+            for sense in (1.0, -1.0):
+                acc = [0.0] * 9
+                for fx, fy, gx, gy in self._feet_w:
+                    dx, dy = fx - jx, fy - jy
+                    dist = math.hypot(dx, dy)
+                    if dist == 0.0:
+                        continue  # foot j itself
+                    sx, sy = -sense * dy / dist, sense * dx / dist
+                    tz = fx * sy - fy * sx
+                    terms = (sx, sx * gx, sx * gy, sy, sy * gx, sy * gy, tz, tz * gx, tz * gy)
+                    acc = [a + t for a, t in zip(acc, terms, strict=True)]
+                per_sense.append(
+                    (
+                        0.25 * mu * acc[0], mu * acc[1], mu * acc[2],
+                        0.25 * mu * acc[3], mu * acc[4], mu * acc[5],
+                        0.25 * mu * acc[6], mu * acc[7], mu * acc[8],
+                    )
+                )  # fmt: skip
+            tables.append((per_sense[0], per_sense[1]))
+        return tuple(tables)
+
+    def _pivot_solve(
+        self, y: Vec, j: int, sense: float
+    ) -> tuple[Vec, float, float, tuple[float, float, float, float]]:
+        """Turning about foot j: ``(dy, f_jx, f_jy, N)``, foot j's friction in body axes.
+
+        Foot j's velocity is held at 0, so O moves on a circle about it:
+        ``(ax, ay) = eps*(r_jy, -r_jx) + w**2*(r_jx, r_jy)``. The other feet slide with
+        ``-mu*N_i*s_i``; foot j's friction is unknown. The yaw balance about foot j holds no
+        unknown friction, so with the wheel rows substituted it is one linear equation in eps;
+        the two momentum rows then give foot j's friction.
+        """
+        w = y[IW]
+        px, py, lz, fz, mx, my, e1, e2 = self._affine(y, w)
+        sx_f, sx_x, sx_y, sy_f, sy_x, sy_y, tz_f, tz_x, tz_y = self._pivot_sums[j][
+            0 if sense > 0.0 else 1
+        ]
+        r0 = [a + sx_f * f + sx_x * b + sx_y * d for a, f, b, d in zip(px, fz, my, mx, strict=True)]
+        r1 = [a + sy_f * f + sy_x * b + sy_y * d for a, f, b, d in zip(py, fz, my, mx, strict=True)]
+        r2 = [a + tz_f * f + tz_x * b + tz_y * d for a, f, b, d in zip(lz, fz, my, mx, strict=True)]
+        jx, jy = self._feet[j]
+        rr = [c2 - jx * c1 + jy * c0 for c0, c1, c2 in zip(r0, r1, r2, strict=True)]
+        i1, i2 = 1.0 / e1[_P1], 1.0 / e2[_P2]
+        b1x, b1e, b1c = e1[_AX] * i1, e1[_EPS] * i1, e1[_C] * i1
+        b2y, b2e, b2c = e2[_AY] * i2, e2[_EPS] * i2, e2[_C] * i2
+        w2 = w * w
+        # every unknown as (coefficient of eps, constant)
+        ax_k, ax_c = jy, w2 * jx
+        ay_k, ay_c = -jx, w2 * jy
+        p1_k, p1_c = -(b1x * ax_k + b1e), -(b1x * ax_c + b1c)
+        p2_k, p2_c = -(b2y * ay_k + b2e), -(b2y * ay_c + b2c)
+        den = rr[0] * ax_k + rr[1] * ay_k + rr[2] + rr[3] * p1_k + rr[4] * p2_k
+        num = rr[0] * ax_c + rr[1] * ay_c + rr[3] * p1_c + rr[4] * p2_c + rr[5]
+        if den == 0.0 or not math.isfinite(den):
+            raise ModelError("planar model: singular equations of motion (pivot)")
+        eps = -num / den
+        q = [ax_k * eps + ax_c, ay_k * eps + ay_c, eps, p1_k * eps + p1_c, p2_k * eps + p2_c]
+        q0, q1, _q2, q3, q4 = q
+        th = y[ITH]
+        c, s = math.cos(th), math.sin(th)
+        dy = [y[IVX], y[IVY], w, c * q0 - s * q1, s * q0 + c * q1, eps, y[IO1], q3, y[IO2], q4]
+        self._last_friction_body = (_row_at(px, q), _row_at(py, q))
+        return dy, _row_at(r0, q), _row_at(r1, q), self._normals_at(fz, mx, my, q)
+
+    def _pivot_margin(self, y: Vec, j: int, sense: float) -> float:
+        """``mu*N_j - |f_j|``: >= 0 while foot j's friction can hold it."""
+        _dy, fx, fy, n = self._pivot_solve(y, j, sense)
+        return self._mu * n[j] - math.hypot(fx, fy)
+
+    def _pivot_rhs(self, y: Vec) -> Vec:
+        return self._pivot_solve(y, self._pivot, self._pivot_sense)[0]
+
+    def _pin_to_pivot(self, y: Vec) -> None:
+        """Put O and its velocity where the pivot foot's rest demands (no drift of that foot)."""
+        jx, jy = self._feet[self._pivot]
+        th, w = y[ITH], y[IW]
+        c, s = math.cos(th), math.sin(th)
+        rx, ry = c * jx - s * jy, s * jx + c * jy
+        y[IX] = self._pivot_xy[0] - rx
+        y[IY] = self._pivot_xy[1] - ry
+        y[IVX] = w * ry
+        y[IVY] = -w * rx
+
+    def _start_pivot(self, j: int, sense: float) -> None:
+        y = self._y
+        jx, jy = self._feet[j]
+        c, s = math.cos(y[ITH]), math.sin(y[ITH])
+        self._pivot_xy = (y[IX] + c * jx - s * jy, y[IY] + s * jx + c * jy)
+        self._stick = False
+        self._pivot = j
+        self._pivot_sense = sense
+        self._pin_to_pivot(y)
+        self.pivots += 1
+        self.transition_count += 1
+        self._k1 = None
+
+    def _pivot_holds(self, y: Vec, j: int, sense: float) -> bool:
+        """Whether turning about foot j in sense ``sense`` is consistent at ``y``.
+
+        Foot j's friction within its cone and, from rest, the yaw acceleration in that sense.
+        """
+        dy, fx, fy, n = self._pivot_solve(y, j, sense)
+        if self._mu * n[j] < math.hypot(fx, fy):
+            return False
+        return y[IW] * sense > 0.0 or dy[IW] * sense > 0.0
+
+    def _foot_world_velocity(self, y: Vec, fx: float, fy: float) -> tuple[float, float]:
+        c, s = math.cos(y[ITH]), math.sin(y[ITH])
+        w = y[IW]
+        return y[IVX] - w * (s * fx + c * fy), y[IVY] + w * (c * fx - s * fy)
+
     # ------------------------------------------------------------------ integration
 
     def _rhs(self, y: Vec) -> Vec:
         if self._stick:
             return self._stick_rhs(y)
+        if self._pivot >= 0:
+            return self._pivot_rhs(y)
         return self._slip_rhs(y)[0]
 
     def _step(self, y: Vec, h: float, k1: Vec) -> tuple[Vec, Vec, float]:
@@ -568,6 +757,10 @@ class PlanarRig:
             u + h * (B1 * a + B3 * c + B4 * d + B5 * e + B6 * g)
             for u, a, c, d, e, g in z(y, k1, k3, k4, k5, k6)
         ]
+        if self._stick:
+            y5[: IW + 1] = y[: IW + 1]  # the body does not move at all
+        elif self._pivot >= 0:
+            self._pin_to_pivot(y5)
         k7 = f(y5)
         vsc = math.hypot(y[IVX], y[IVY]) + self._xi * abs(y[IO1])
         tol = self._atol
@@ -583,30 +776,53 @@ class PlanarRig:
                 for a, c, d, e, g, o, t in z(k1, k3, k4, k5, k6, k7, sc)
             ]
         )
-        if self._stick:
-            y5[: IW + 1] = y[: IW + 1]  # the body does not move at all
         return y5, k7, err
 
     def _twist_world(self, y: Vec) -> tuple[float, float, float]:
         return (float(y[IVX]), float(y[IVY]), float(y[IW]) * self._r_feet)
 
     def _resolve_at_rest(self) -> None:
-        """Decide the mode of a body at rest: stick if the friction set holds the load."""
-        sig, d = self._stick_sigma(self._y)
-        if sig >= 0.0:
+        """Decide the mode of a body at rest: stick if the friction set holds the load.
+
+        Otherwise the motion starts along the friction power's minimiser ``-d``: a turn about
+        one foot when the minimiser is such a pivot and foot j's friction can hold it, else a
+        slide of all four feet.
+        """
+        y = self._y
+        self._pivot = -1
+        sig, d = self._stick_sigma(y)
+        if sig > 0.0:  # 0 is where an event was located: on the cone, the slide begins
             if not self._stick:
                 self.transition_count += 1
             self._stick = True
         else:
-            self._start_slide(d)
+            foot = self._gauge_foot
+            if foot >= 0:
+                sense = -1.0 if d[2] > 0.0 else 1.0
+                if self._pivot_holds(y, foot, sense):
+                    self._start_pivot(foot, sense)
+                else:
+                    _dy, fx, fy, _n = self._pivot_solve(y, foot, sense)
+                    self._start_slide((-d[0], -d[1], -d[2]), foot, (fx, fy))
+            else:
+                self._start_slide((-d[0], -d[1], -d[2]))
         self._k1 = None
         self._needs_resolve = False
 
-    def _start_slide(self, d: tuple[float, float, float]) -> None:
+    def _start_slide(
+        self,
+        dref: tuple[float, float, float],
+        foot: int = -1,
+        foot_friction: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        """Slip with the regularising twist ``dref`` (body axes), the twist unchanged.
+
+        A foot at rest in ``dref`` (leaving a pivot) gets a sliding direction opposite to the
+        friction it had, so that its friction is continuous.
+        """
         self._stick = False
-        self._dref = (-d[0], -d[1], -d[2])
-        self._normalise_dref()
-        self._y[IVX : IW + 1] = _REST
+        self._pivot = -1
+        self._set_dref(dref, foot, (-foot_friction[0], -foot_friction[1]))
         self.transition_count += 1
         self._k1 = None
 
@@ -615,8 +831,13 @@ class PlanarRig:
         bx, by, bw = self._dref
         return (c * bx - s * by, s * bx + c * by, bw * self._r_feet)
 
+    def _to_rest(self) -> None:
+        self._y[IVX : IW + 1] = _REST
+        self._pivot = -1
+        self._needs_resolve = True
+
     def _integrate(self, t_end: float) -> None:
-        n_fresh = 0
+        self._n_fresh = 0
         while self._t < t_end:
             if self._needs_resolve:
                 self._resolve_at_rest()
@@ -638,10 +859,7 @@ class PlanarRig:
             y5, k7, err = self._step(y, h, k1)
             self.steps += 1
             if self._max_steps is not None and self.steps > self._max_steps:
-                raise ModelError(
-                    f"t = {self._t:.6f} s: more than {self._max_steps} steps (a foot pivoting: "
-                    "the one-foot-sticking mode is not modelled, its regularisation is stiff)"
-                )
+                raise ModelError(f"t = {self._t:.6f} s: more than {self._max_steps} steps")
             if not math.isfinite(err) or err > 1.0:
                 self.rejected += 1
                 fac = 0.2 if not math.isfinite(err) else max(0.2, 0.9 * err**-0.2)
@@ -651,74 +869,196 @@ class PlanarRig:
                 continue
             self._h = min(self._h_max, h * min(5.0, 0.9 * max(err, 1e-10) ** -0.2))
             if self._stick:
-                sig_end, _d = self._stick_sigma(y5)
-                if sig_end < 0.0:
-                    hs = self._locate(y, k1, h, self._sig_of)
-                    y5, _k7, _e = self._step(y, hs, k1)
-                    self._accept(y5, hs, None)
-                    _s, d = self._stick_sigma(y5)
-                    self._start_slide(d)
-                    n_fresh = 0
-                    continue
-                self._accept(y5, h, k7)
-                continue
-            ref = (
-                self._ref_world()
-                if n_fresh == 0 and not any(y[IVX : IW + 1])
-                else self._twist_world(y)
-            )
-            g_end = _dot(self._twist_world(y5), ref)
-            if g_end <= 0.0:
-                if not any(y[IVX : IW + 1]):
-                    # the slide does not develop in this step: shorter steps, else a graze
-                    self._h = h / 8.0
-                    if self._h < 1e-9:
-                        self._stick = True
-                        self._y[IVX : IW + 1] = _REST
-                        self._k1 = None
-                        self._h = 1e-4
-                        self.transition_count += 1
-                    continue
+                self._after_stick_step(y, k1, h, y5, k7)
+            elif self._pivot >= 0:
+                self._after_pivot_step(y, k1, h, y5, k7)
+            else:
+                self._after_slip_step(y, k1, h, y5, k7)
 
-                def g_of(yy: Vec, ref: tuple[float, float, float] = ref) -> float:
-                    return _dot(self._twist_world(yy), ref)
+    def _not_developing(self, h: float) -> None:
+        """A motion from rest that reverses within its first step: shorter first steps (a very
+        short slide), and below 1 ns a graze: the body sticks for 0.1 ms more without the
+        stick -> slip event and the mode is decided again (near the cone's boundary the
+        accelerations vanish, and their sense is round-off)."""
+        self._h = h / 8.0
+        if self._h >= 1e-9:
+            return
+        self._stick = True
+        self._to_rest()
+        self._needs_resolve = False
+        self._graze_pending = True
+        self.grazes += 1
+        self._k1 = None
+        self._h = 1e-4
+        self.transition_count += 1
 
-                hs = self._locate(y, k1, h, g_of)
-                y5, _k7, _e = self._step(y, hs, k1)
-                _dy, n = self._slip_rhs(y5)
-                self._check_lift(n)
-                self._accept(y5, hs, None)
-                tw = self._twist_world(self._y)
-                rn = math.sqrt(_dot(ref, ref))
-                along = _dot(tw, ref) / rn
-                perp = math.sqrt(max(0.0, _dot(tw, tw) - along * along))
-                self.max_capture_m_s = max(self.max_capture_m_s, perp)
-                self._y[IVX : IW + 1] = _REST
-                self._needs_resolve = True
-                n_fresh = 0
+    def _after_stick_step(self, y: Vec, k1: Vec, h: float, y5: Vec, k7: Vec) -> None:
+        if self._graze_pending:
+            self._graze_pending = False
+            self._accept(y5, h, k7)
+            self._needs_resolve = True
+            return
+        sig_end, _d = self._stick_sigma(y5)
+        if sig_end >= 0.0:
+            self._accept(y5, h, k7)
+            return
+        hs = self._locate(y, k1, h, self._sig_of)
+        y5, _k7, _e = self._step(y, hs, k1)
+        self._accept(y5, hs, None)
+        self._needs_resolve = True
+        self._n_fresh = 0
+
+    def _after_pivot_step(self, y: Vec, k1: Vec, h: float, y5: Vec, k7: Vec) -> None:
+        """Events of a turn about one foot: the turn stops (w = 0) or the foot breaks loose."""
+        j, sense = self._pivot, self._pivot_sense
+        turning = y5[IW] * sense > 0.0
+        holds = self._pivot_margin(y5, j, sense) >= 0.0
+        if turning and holds:
+            self._accept(y5, h, k7)
+            self._n_fresh += 1
+            return
+        if not turning and y[IW] == 0.0:
+            self._not_developing(h)  # the turn from rest does not develop in this step
+            return
+        candidates: list[tuple[float, str]] = []
+        if not turning:
+
+            def g_turn(yy: Vec) -> float:
+                return yy[IW] * sense
+
+            candidates.append((self._locate(y, k1, h, g_turn), "rest"))
+        if not holds:
+
+            def g_hold(yy: Vec) -> float:
+                return self._pivot_margin(yy, j, sense)
+
+            candidates.append((self._locate(y, k1, h, g_hold), "slide"))
+        hs, what = min(candidates)
+        y5, _k7, _e = self._step(y, hs, k1)
+        _dy, fx, fy, n = self._pivot_solve(y5, j, sense)
+        self._check_lift(n)
+        self._accept(y5, hs, None)
+        self._n_fresh = 0
+        if what == "rest":
+            self.max_capture_m_s = max(self.max_capture_m_s, abs(self._y[IW]) * self._r_feet)
+            self._to_rest()
+        else:
+            self._start_slide(self._body_twist(self._y), j, (fx, fy))
+
+    def _after_slip_step(self, y: Vec, k1: Vec, h: float, y5: Vec, k7: Vec) -> None:
+        """Events of a slide: the body comes to rest, or one foot does (then it may pivot)."""
+        at_rest = not any(y[IVX : IW + 1])
+        ref = self._ref_world() if self._n_fresh == 0 and at_rest else self._twist_world(y)
+        body_stops = _dot(self._twist_world(y5), ref) <= 0.0
+        if body_stops and at_rest:
+            self._not_developing(h)  # the slide from rest does not develop in this step
+            return
+        # each foot's velocity against its velocity at the step's start; a foot slower than
+        # v_reg is in the regularised band, where the velocity-threshold capture acts instead
+        vr = self._v_reg
+        foot_refs = [self._foot_world_velocity(y, fx, fy) for fx, fy in self._feet]
+        feet_stop = []
+        for i, (fx, fy) in enumerate(self._feet):
+            rx, ry = foot_refs[i]
+            if rx * rx + ry * ry <= vr * vr:
                 continue
+            vx, vy = self._foot_world_velocity(y5, fx, fy)
+            if vx * rx + vy * ry <= 0.0:
+                feet_stop.append(i)
+        if not body_stops and not feet_stop:
             _dy, n = self._slip_rhs(y5)
             self._check_lift(n)
             self._accept(y5, h, k7)
-            n_fresh += 1
-            speed = self._max_foot_speed(self._y)
-            if speed < self._v_cap and n_fresh > 1 and self._holds_at_rest():
-                # velocity-threshold capture: the regularised friction would only let the twist
-                # decay exponentially; the body is put at rest and the cone decides
-                self.max_capture_m_s = max(self.max_capture_m_s, speed)
+            self._n_fresh += 1
+            self._capture_slow_feet()
+            return
+        candidates: list[tuple[float, int]] = []
+        if body_stops:
+
+            def g_body(yy: Vec) -> float:
+                return _dot(self._twist_world(yy), ref)
+
+            candidates.append((self._locate(y, k1, h, g_body), -1))
+        for i in feet_stop:
+            fx, fy = self._feet[i]
+            rx, ry = foot_refs[i]
+
+            def g_foot(
+                yy: Vec, fx: float = fx, fy: float = fy, rx: float = rx, ry: float = ry
+            ) -> float:
+                vx, vy = self._foot_world_velocity(yy, fx, fy)
+                return vx * rx + vy * ry
+
+            candidates.append((self._locate(y, k1, h, g_foot), i))
+        hs, which = min(candidates)
+        if body_stops and which != -1 and candidates[0][0] <= hs * (1.0 + 1e-9):
+            which = -1  # a tie: the whole body stops (all feet at once, as in 1-D)
+        y5, _k7, _e = self._step(y, hs, k1)
+        _dy, n = self._slip_rhs(y5)
+        self._check_lift(n)
+        self._accept(y5, hs, None)
+        self._n_fresh = 0
+        if which == -1:
+            tw = self._twist_world(self._y)
+            rn = math.sqrt(_dot(ref, ref))
+            along = _dot(tw, ref) / rn
+            perp = math.sqrt(max(0.0, _dot(tw, tw) - along * along))
+            self.max_capture_m_s = max(self.max_capture_m_s, perp)
+            self._to_rest()
+            return
+        self._try_pivot(which)
+
+    def _try_pivot(self, i: int) -> bool:
+        """Foot i has (nearly) stopped: turn about it if its friction holds it there."""
+        y = self._y
+        w = y[IW]
+        if w == 0.0:
+            return False
+        sense = 1.0 if w > 0.0 else -1.0
+        fx, fy = self._feet[i]
+        trial = y.copy()
+        c, s = math.cos(y[ITH]), math.sin(y[ITH])
+        rx, ry = c * fx - s * fy, s * fx + c * fy
+        trial[IVX], trial[IVY] = w * ry, -w * rx
+        if not self._pivot_holds(trial, i, sense):
+            return False
+        vx, vy = self._foot_world_velocity(y, fx, fy)
+        self.max_capture_m_s = max(self.max_capture_m_s, math.hypot(vx, vy))
+        self._start_pivot(i, sense)
+        return True
+
+    def _capture_slow_feet(self) -> None:
+        """Velocity-threshold capture: inside the regularised band (``|v_j + v_reg*u_j| <
+        v_reg``, where friction grows linearly with speed) a held foot would only creep; it, or
+        the whole body, is put at rest and the friction cone decides."""
+        if self._n_fresh <= 1:
+            return
+        ux, uy, w = self._body_twist(self._y)
+        vr = self._v_reg
+        speeds: list[float] = []
+        banded: list[bool] = []
+        for (fx, fy), (ox, oy) in zip(self._feet, self._reg_feet, strict=True):
+            vx, vy = ux - w * fy, uy + w * fx
+            speeds.append(math.hypot(vx, vy))
+            banded.append(math.hypot(vx + ox, vy + oy) < vr)
+        if not any(banded):
+            return
+        if max(speeds) < 2.0 * vr and self._holds_at_rest():
+            self.max_capture_m_s = max(self.max_capture_m_s, max(speeds))
+            self.captures += 1
+            self._to_rest()
+            self._n_fresh = 0
+            return
+        for i in sorted(range(4), key=speeds.__getitem__):
+            if banded[i] and self._try_pivot(i):
                 self.captures += 1
-                self._y[IVX : IW + 1] = _REST
-                self._needs_resolve = True
-                n_fresh = 0
+                self._n_fresh = 0
+                return
 
     def _holds_at_rest(self) -> bool:
         yy = self._y.copy()
         yy[IVX : IW + 1] = _REST
         return self._stick_sigma(yy)[0] >= 0.0
-
-    def _max_foot_speed(self, y: Vec) -> float:
-        ux, uy, w = self._body_twist(y)
-        return max(math.hypot(ux - w * fy, uy + w * fx) for fx, fy in self._feet)
 
     def _sig_of(self, yy: Vec) -> float:
         return self._stick_sigma(yy)[0]
@@ -726,13 +1066,14 @@ class PlanarRig:
     def _accept(self, y5: Vec, h: float, k7: Vec | None) -> None:
         if self._stick:
             self.stick_time_s += h
+        elif self._pivot >= 0:
+            self.pivot_time_s += h
         self._y = y5
         self._t += h
         self._k1 = k7
 
-    def _locate(self, y: Vec, k1: Vec, h: float, g: object) -> float:
+    def _locate(self, y: Vec, k1: Vec, h: float, g: Callable[[Vec], float]) -> float:
         """Illinois regula falsi on the step length for the root of ``g(step(y, hh))``."""
-        assert callable(g)
         lo, hi = 0.0, h
         glo = max(float(g(y)), 1e-300)
         ghi = float(g(self._step(y, h, k1)[0]))
@@ -781,6 +1122,11 @@ def _solve3(
     x1 = (a00 * (b1 * a22 - b2 * a12) + b0 * c01 + a02 * (b2 * a10 - b1 * a20)) * inv
     x2 = (a00 * (b2 * a11 - b1 * a21) + a01 * (b1 * a20 - b2 * a10) + b0 * c02) * inv
     return x0, x1, x2
+
+
+def _row_at(row: Row, q: Row) -> float:
+    """The value of an affine row (6 coefficients) at the accelerations ``q``."""
+    return row[0] * q[0] + row[1] * q[1] + row[2] * q[2] + row[3] * q[3] + row[4] * q[4] + row[5]
 
 
 def _dot(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
