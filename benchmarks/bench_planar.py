@@ -2,10 +2,11 @@
 
 Run ``python benchmarks/bench_planar.py`` from the repository root. Measured in the same run:
 
-1. x real time of :class:`sim_backend.model.planar.PlanarRig` at its default tolerances, 20 s of
-   the longitudinal run from rest (Table 3's wheel, mu = 0.31), as one ``advance`` and as 1 ms
-   advances (how a 1 kHz simulated device would drive it); the goal is 50x;
-2. the sweep's scaling: the same 4-case grid with 1 and with 2 worker processes.
+1. x real time of :class:`sim_backend.model.planar.PlanarRig` at its default tolerances, 20 s
+   from rest at mu = 0.31: the longitudinal run (Table 3's wheel) and the transversal run (the
+   case turning, through stick, slide and pivot), as one ``advance`` and as 1 ms advances (how a
+   1 kHz simulated device drives it); the goal is 50x;
+2. the sweep's scaling: the paper's Fig. 3/4 grid (20 cases) with 1 and with 2 worker processes.
 """
 
 from __future__ import annotations
@@ -14,28 +15,32 @@ import time
 
 from sim_backend.model.planar import PlanarRig
 from sim_backend.model.planar_params import PlanarParams
-from sim_backend.sweep import grid, run_grid
+from sim_backend.sweep import paper_grid, run_grid
 
 SIM_S = 20.0
 
 
-def _x_real_time(chunk_s: float | None) -> float:
+def _x_real_time(chunk_s: float | None, wheel: int) -> float:
     rig = PlanarRig(PlanarParams(mu=0.31))
+    duties = (1.0, 0.0) if wheel == 1 else (0.0, 1.0)
     t0 = time.perf_counter()
     if chunk_s is None:
-        rig.advance(SIM_S, 1.0)
+        rig.advance(SIM_S, *duties)
     else:
         for _ in range(round(SIM_S / chunk_s)):
-            rig.advance(chunk_s, 1.0)
+            rig.advance(chunk_s, *duties)
     return SIM_S / (time.perf_counter() - t0)
 
 
 def main() -> None:
-    one = _x_real_time(None)
-    ms = _x_real_time(1e-3)
-    print(f"planar model, {SIM_S:g} s longitudinal run: {one:.1f}x real time (one advance)")
-    print(f"planar model, 1 ms advances: {ms:.1f}x real time (goal: 50x)")
-    cases = grid([0.31, 0.35, 0.45, 0.52], [1.0], ["long"], revs=11.0)
+    for wheel, name in ((1, "longitudinal"), (2, "transversal")):
+        one = _x_real_time(None, wheel)
+        ms = _x_real_time(1e-3, wheel)
+        print(
+            f"planar model, {SIM_S:g} s {name} run: {one:.1f}x real time (one advance), "
+            f"{ms:.1f}x (1 ms advances); goal 50x"
+        )
+    cases = paper_grid()
     walls = {}
     for n in (1, 2):
         t0 = time.perf_counter()

@@ -13,7 +13,7 @@ def test_document_is_up_to_date(tmp_path: Path) -> None:
     text = generate(tmp_path)
     committed = (ROOT / "docs" / "paper-reproduction.md").read_text(encoding="utf-8")
     assert text == committed, "rerun: python -m sim_backend.reproduction"
-    for name in ("paper-fig8-x.svg", "paper-x-zoom.svg", "paper-table2-x.svg"):
+    for name in ("paper-fig8-x.svg", "paper-x-zoom.svg", "paper-table2-x.svg", "planar-sweep.svg"):
         fresh = (tmp_path / "img" / name).read_text(encoding="utf-8")
         assert fresh == (ROOT / "docs" / "img" / name).read_text(encoding="utf-8"), name
         assert f"img/{name}" in text

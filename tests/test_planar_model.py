@@ -13,9 +13,9 @@ from sim_backend.model.params import Params
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState
 from sim_backend.model.planar_params import PlanarParams
 
-# Stated tolerance of the 1-D reduction: |x_planar - x_line| <= 1e-7 m over 3 s at rtol 1e-10
-# (measured: about 1.2e-8 m; the velocity-threshold capture of near-stops is the main source).
-REDUCTION_TOL_M = 1e-7
+# Stated tolerance of the 1-D reduction: |x_planar - x_line| <= 1e-10 m over 3 s at rtol 1e-10
+# (measured: 3.7e-13 m; in 1-D the regularisation band and the captures never act).
+REDUCTION_TOL_M = 1e-10
 
 
 @pytest.mark.parametrize("duty", [1.0, -1.0])
@@ -175,7 +175,8 @@ def test_rotation_falls_as_friction_rises() -> None:
 
 
 def test_pivot_foot_does_not_move_and_its_friction_stays_in_the_cone() -> None:
-    rig = PlanarRig(PlanarParams(mu=0.52))
+    # a front-heavy case on glass turns about one foot often (the balanced default rarely)
+    rig = PlanarRig(PlanarParams(mu=0.52, cx_m=0.0, h2_m=0.065))
     seen = 0
     foot_at: tuple[float, float] | None = None
     while rig.t_s < 2.0:
@@ -195,7 +196,7 @@ def test_pivot_foot_does_not_move_and_its_friction_stays_in_the_cone() -> None:
         assert math.hypot(vx, vy) < 1e-15
         _dy, f_x, f_y, n = rig._pivot_solve(rig._y, j, rig._pivot_sense)
         assert math.hypot(f_x, f_y) <= rig.params.mu * n[j] * (1.0 + 1e-9)
-    assert seen > 50  # on glass the case turns about one foot for a good part of the run
+    assert seen > 50  # it turned about one foot for a good part of the run
     assert rig.pivots > 3 and rig.pivot_time_s > 0.05
 
 

@@ -78,6 +78,7 @@ from .dopri import (
     E5,
     E6,
     E7,
+    dense_weights,
 )
 from .motor import check_duty
 from .planar_params import PlanarParams
@@ -194,6 +195,9 @@ class PlanarRig:
         self._gauge_d: tuple[float, float, float] | None = None
         self._k1: Vec | None = None
         self._last_friction_body = (0.0, 0.0)
+        self._slip_last: tuple[Row, Row, Row, Row] = ([], [], [], [])
+        self._stages: tuple[Vec, Vec, Vec, Vec, Vec] = ([], [], [], [], [])
+        self._full_step: tuple[float, tuple[Vec, Vec, Vec, Vec, Vec], Vec] = (0.0, self._stages, [])
         self._gauge_foot = -1  # the foot the friction power's minimiser turns about, or -1
         self._pivot = -1  # the foot the body turns about, or -1
         self._pivot_sense = 1.0
@@ -435,6 +439,12 @@ class PlanarRig:
         return px, py, lz, fz, mx, my, e1, e2
 
     def _slip_rhs(self, y: Vec) -> tuple[Vec, tuple[float, float, float, float]]:
+        """Slip: the derivative and the normal forces (which the stages do not need)."""
+        dy = self._slip_dy(y)
+        fz, mx, my, q = self._slip_last
+        return dy, self._normals_at(fz, mx, my, q)
+
+    def _slip_dy(self, y: Vec) -> Vec:
         """Slip: friction ``-mu*N_j*s_j`` on every foot, q from the 5x5 system (module doc)."""
         w = y[IW]
         px, py, lz, fz, mx, my, e1, e2 = self._affine(y, w)
@@ -483,11 +493,11 @@ class PlanarRig:
             for r in (r0, r1, r2)
         ]
         q0, q1, q2 = _solve3(rows[0], rows[1], rows[2])
-        q = [q0, q1, q2, -(b1x * q0 + b1e * q2 + b1c), -(b2y * q1 + b2e * q2 + b2c)]
-        q0, q1, q2, q3, q4 = q
-        dy = [vxw, vyw, w, c * q0 - s * q1, s * q0 + c * q1, q2, y[IO1], q3, y[IO2], q4]
+        q3, q4 = -(b1x * q0 + b1e * q2 + b1c), -(b2y * q1 + b2e * q2 + b2c)
+        q = [q0, q1, q2, q3, q4]
+        self._slip_last = (fz, mx, my, q)
         self._last_friction_body = (_row_at(px, q), _row_at(py, q))
-        return dy, self._normals_at(fz, mx, my, q)
+        return [vxw, vyw, w, c * q0 - s * q1, s * q0 + c * q1, q2, y[IO1], q3, y[IO2], q4]
 
     def _normals_at(self, fz: Row, mx: Row, my: Row, q: Row) -> tuple[float, float, float, float]:
         """The four N_j (linear law of the module docstring) at the accelerations ``q``."""
@@ -732,11 +742,17 @@ class PlanarRig:
             return self._stick_rhs(y)
         if self._pivot >= 0:
             return self._pivot_rhs(y)
-        return self._slip_rhs(y)[0]
+        return self._slip_dy(y)
 
     def _step(self, y: Vec, h: float, k1: Vec) -> tuple[Vec, Vec, float]:
         """One Dormand-Prince 5(4) step on plain float lists: (y5, k7 = f(y5), error norm)."""
-        f = self._rhs
+        f = (
+            self._stick_rhs
+            if self._stick
+            else self._pivot_rhs
+            if self._pivot >= 0
+            else self._slip_dy
+        )
         z = zip
         k2 = f([u + h * (A21 * a) for u, a in z(y, k1)])
         k3 = f([u + h * (A31 * a + A32 * b) for u, a, b in z(y, k1, k2)])
@@ -757,6 +773,7 @@ class PlanarRig:
             u + h * (B1 * a + B3 * c + B4 * d + B5 * e + B6 * g)
             for u, a, c, d, e, g in z(y, k1, k3, k4, k5, k6)
         ]
+        self._stages = (k1, k3, k4, k5, k6)
         if self._stick:
             y5[: IW + 1] = y[: IW + 1]  # the body does not move at all
         elif self._pivot >= 0:
@@ -857,6 +874,7 @@ class PlanarRig:
                         f"t = {self._t:.6f} s: more than 1000 mode changes within 1 ms (Zeno)"
                     )
             y5, k7, err = self._step(y, h, k1)
+            self._full_step = (h, self._stages, k7)
             self.steps += 1
             if self._max_steps is not None and self.steps > self._max_steps:
                 raise ModelError(f"t = {self._t:.6f} s: more than {self._max_steps} steps")
@@ -1072,11 +1090,57 @@ class PlanarRig:
         self._t += h
         self._k1 = k7
 
+    def _dense(self, y: Vec, tau: float) -> Vec:
+        """The full step's continuous extension (Shampine's, 4th order) at ``t + tau``."""
+        h, (k1, k3, k4, k5, k6), k7 = self._full_step
+        w1, w3, w4, w5, w6, w7 = dense_weights(tau / h)
+        out = [
+            u + h * (w1 * a + w3 * c + w4 * d + w5 * e + w6 * f + w7 * o)
+            for u, a, c, d, e, f, o in zip(y, k1, k3, k4, k5, k6, k7, strict=True)
+        ]
+        if self._pivot >= 0:
+            self._pin_to_pivot(out)
+        return out
+
     def _locate(self, y: Vec, k1: Vec, h: float, g: Callable[[Vec], float]) -> float:
-        """Illinois regula falsi on the step length for the root of ``g(step(y, hh))``."""
+        """The step length at which ``g(step(y, hh))`` crosses 0 (g > 0 at 0, <= 0 at ``h``).
+
+        First the root of g on the full step's continuous extension (no Runge-Kutta steps),
+        then Illinois regula falsi with real steps in a bracket of 1e-6*h around it (the whole
+        step if that does not bracket). Returns a length just past the root, within a few ulps.
+        """
         lo, hi = 0.0, h
         glo = max(float(g(y)), 1e-300)
         ghi = float(g(self._step(y, h, k1)[0]))
+        a, ga, b, gb = lo, glo, hi, min(ghi, float(g(self._dense(y, h))))
+        if gb <= 0.0:
+            side = 0
+            for _ in range(60):
+                c = b - gb * (b - a) / (gb - ga)
+                if not a < c < b:
+                    c = 0.5 * (a + b)
+                gc = float(g(self._dense(y, c)))
+                if gc <= 0.0:
+                    b, gb = c, gc
+                    if side == -1:
+                        ga *= 0.5
+                    side = -1
+                else:
+                    a, ga = c, gc
+                    if side == 1:
+                        gb *= 0.5
+                    side = 1
+                if b - a <= 1e-9 * h:
+                    break
+            d = 1e-6 * h
+            for edge in (max(lo, b - d), min(hi, b + d)):
+                if lo < edge < hi:
+                    ge = float(g(self._step(y, edge, k1)[0]))
+                    if ge > 0.0:
+                        lo, glo = edge, ge
+                    else:
+                        hi, ghi = edge, ge
+                        break
         side = 0
         tol = 8.0 * 2.220446049250313e-16 * max(1.0, abs(self._t) + h)
         for _ in range(100):

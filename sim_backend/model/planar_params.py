@@ -122,8 +122,8 @@ class PlanarParams:
     h1_m: float = 0.065
     p2x_m: float = 0.05
     p2y_m: float = 0.0
-    h2_m: float = 0.065
-    cx_m: float = 0.0
+    h2_m: float = 0.05
+    cx_m: float = -0.5 * 0.05 / 0.825  # balanced: the whole rig's centre of mass over O
     cy_m: float = 0.0
     hc_m: float = 0.03
     Ic_kg_m2: float = 0.825 * (0.16**2 + 0.13**2) / 12.0
