@@ -549,6 +549,20 @@ class PlanarRig:
             return 0.0, self._gauge_d or (1.0, 0.0, 0.0)
         if mu == 0.0:
             return math.inf, (wx, wy, wz / r2)
+        # the minimiser may be a turn about one foot (a kink of h, where Weiszfeld's iteration
+        # converges slowly): the four pivot twists with d.w = 1, evaluated exactly, first
+        h_piv, d_piv, foot = math.inf, (0.0, 0.0, 0.0), -1
+        for j, (jx, jy) in enumerate(self._feet):
+            dw = jy * wx - jx * wy + wz
+            if dw == 0.0:
+                continue
+            om = 1.0 / dw
+            hj = abs(om) * sum(
+                mu * n * math.hypot(fx - jx, fy - jy)
+                for (fx, fy), n in zip(self._feet, normals, strict=True)
+            )
+            if hj < h_piv:
+                h_piv, d_piv, foot = hj, (om * jy, -om * jx, om), j
         d = self._gauge_d
         if d is None or d[0] * wx + d[1] * wy + d[2] * wz <= 0.0:
             d = (wx, wy, wz / r2)
@@ -576,25 +590,16 @@ class PlanarRig:
                 mu * n * math.hypot(d[0] - fy * d[2], d[1] + fx * d[2])
                 for (fx, fy), n in zip(self._feet, normals, strict=True)
             )
-            if h_old - h <= 1e-14 * h:
+            # converged, or creeping towards the best pivot (which is then the minimiser); a
+            # relative 1e-11 in gamma moves a located stick -> slip event by ~1e-12 s
+            if h_old - h <= 1e-11 * h or h - h_piv <= 1e-11 * h_piv:
                 break
             h_old = h
         self._gauge_d = d  # the warm start stays off the kinks, where its weights blow up
-        # the minimiser may be a turn about one foot (a kink of h, where Weiszfeld's iteration
-        # converges slowly): the four pivot twists with d.w = 1, evaluated exactly
         self._gauge_foot = -1
-        for j, (jx, jy) in enumerate(self._feet):
-            dw = jy * wx - jx * wy + wz
-            if dw == 0.0:
-                continue
-            om = 1.0 / dw
-            hj = abs(om) * sum(
-                mu * n * math.hypot(fx - jx, fy - jy)
-                for (fx, fy), n in zip(self._feet, normals, strict=True)
-            )
-            if hj <= h * (1.0 + 1e-9):
-                h, d = hj, (om * jy, -om * jx, om)
-                self._gauge_foot = j
+        if h_piv <= h * (1.0 + 1e-9):
+            h, d = h_piv, d_piv
+            self._gauge_foot = foot
         return 1.0 / h, d
 
     def _stick_sigma(self, y: Vec) -> tuple[float, tuple[float, float, float]]:
