@@ -1,20 +1,15 @@
 """Build the simavr harness (``harness.c``) into a shared library, once per source version.
 
-The library goes to ``$ECCBRIDGE_CACHE_DIR`` (default ``$XDG_CACHE_HOME/eccbridge``, else
-``~/.cache/eccbridge``) under a name holding a hash of the source and the flags, written to a
-temporary name and renamed, so that parallel builds and parallel instances never clash.
+The library is built and cached by :mod:`sim_backend.native`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import os
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
-from eccbridge.errors import UsageError
+from sim_backend.native import NativeBuildError, build_library
 
 SOURCE = Path(__file__).with_name("harness.c")
 SIMAVR_INCLUDE = Path("/usr/include/simavr")
@@ -22,17 +17,8 @@ CFLAGS = ("-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared"
 LIBS = ("-lsimavr", "-lm")
 
 
-class HarnessBuildError(UsageError):
-    """The harness cannot be built (gcc or libsimavr-dev missing, or a compile error)."""
-
-
-def cache_dir() -> Path:
-    """Where built harnesses are kept."""
-    env = os.environ.get("ECCBRIDGE_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "eccbridge"
+HarnessBuildError = NativeBuildError
+"""The harness cannot be built (gcc or libsimavr-dev missing, or a compile error)."""
 
 
 def missing_tools() -> list[str]:
@@ -45,34 +31,17 @@ def missing_tools() -> list[str]:
     return missing
 
 
-def _command(out: Path) -> list[str]:
-    return ["gcc", *CFLAGS, f"-I{SIMAVR_INCLUDE}", "-o", str(out), str(SOURCE), *LIBS]
-
-
 def library_path() -> Path:
     """The built harness library, building it first if needed."""
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(_command(Path())).encode()).hexdigest()
-    target = cache_dir() / f"eccbridge-avr-harness-{digest[:16]}.so"
-    if target.is_file():
-        return target
     missing = missing_tools()
-    if missing:
-        raise HarnessBuildError(
-            "cannot build the simavr harness: missing " + ", ".join(missing)
-            + " (Debian: apt-get install gcc libsimavr-dev)"
-        )  # fmt: skip
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=".harness-", suffix=".so", dir=target.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        proc = subprocess.run(_command(tmp), capture_output=True, text=True, check=False)
-        if proc.returncode != 0:
-            raise HarnessBuildError(f"cannot build the simavr harness:\n{proc.stderr.strip()}")
-        os.replace(tmp, target)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return target
+    command = ["gcc", *CFLAGS, f"-I{SIMAVR_INCLUDE}", "-o", "{out}", str(SOURCE), *LIBS]
+    return build_library(
+        SOURCE,
+        "eccbridge-avr-harness",
+        command,
+        "the simavr harness",
+        [*missing, "(Debian: apt-get install gcc libsimavr-dev)"] if missing else (),
+    )
 
 
 FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware" / "arduino"

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 
 from eccbridge.errors import ModelError, UsageError
 
+from . import planar_native
 from .dopri import (
     A21,
     A31,
@@ -147,6 +148,7 @@ class PlanarRig:
         max_step_s: float = 0.01,
         v_reg_m_s: float = 1e-4,
         max_steps: int | None = None,
+        native: bool = True,
     ) -> None:
         if not (rtol > 0.0 and atol > 0.0 and max_step_s > 0.0 and v_reg_m_s > 0.0):
             raise UsageError("rtol, atol, max_step_s and v_reg_m_s must be > 0")
@@ -195,9 +197,10 @@ class PlanarRig:
         self._gauge_d: tuple[float, float, float] | None = None
         self._k1: Vec | None = None
         self._last_friction_body = (0.0, 0.0)
+        self._last_normals = (0.0, 0.0, 0.0, 0.0)
         self._slip_last: tuple[Row, Row, Row, Row] = ([], [], [], [])
-        self._stages: tuple[Vec, Vec, Vec, Vec, Vec] = ([], [], [], [], [])
-        self._full_step: tuple[float, tuple[Vec, Vec, Vec, Vec, Vec], Vec] = (0.0, self._stages, [])
+        self._stages: Vec = []  # k1, k3, k4, k5, k6 of the last step, flat
+        self._full_step: tuple[float, Vec, Vec] = (0.0, [], [])
         self._gauge_foot = -1  # the foot the friction power's minimiser turns about, or -1
         self._pivot = -1  # the foot the body turns about, or -1
         self._pivot_sense = 1.0
@@ -234,6 +237,8 @@ class PlanarRig:
         # error tolerances atol + rtol*scale; positions and angles have fixed scales
         pos_t, ang_t = atol + rtol * p.a1_m, atol + rtol * 1.0
         self._sc_fixed = [pos_t, pos_t, ang_t, 0.0, 0.0, 0.0, ang_t, 0.0, ang_t, 0.0]
+        lib = planar_native.library() if native else None
+        self._native = planar_native.NativeStep(lib, self) if lib is not None else None
         if any(y[IVX : IW + 1]):
             self._stick = False
             self._needs_resolve = False
@@ -355,6 +360,8 @@ class PlanarRig:
             sp = math.hypot(vx, vy)
             offsets.append((vr * vx / sp, vr * vy / sp) if sp > 0.0 else (0.0, 0.0))
         self._reg_feet = tuple(offsets)
+        if self._native is not None:
+            self._native.set_regularisation(self._reg_feet)
 
     def _affine(self, y: Vec, w: float) -> tuple[Row, Row, Row, Row, Row, Row, Row, Row]:
         """Px, Py, Lz, Fz, Mx, My and the two wheel equations, affine in q (6 coefficients).
@@ -437,6 +444,18 @@ class PlanarRig:
             ma2 * (c2 * ayc2 + s2 * zdc2) - (torque2 - m2 * g * a2s2),
         ]
         return px, py, lz, fz, mx, my, e1, e2
+
+    def _slip_normals(self, y: Vec) -> tuple[float, float, float, float]:
+        """Slip: the normal forces at ``y`` (in C when built)."""
+        nat = self._native
+        if nat is None:
+            return self._slip_rhs(y)[1]
+        nat.sync(self)
+        out = nat.contact(y)
+        if out is None:
+            raise ModelError("planar model: singular equations of motion")
+        self._last_friction_body = (out[6], out[7])
+        return out[0], out[1], out[2], out[3]
 
     def _slip_rhs(self, y: Vec) -> tuple[Vec, tuple[float, float, float, float]]:
         """Slip: the derivative and the normal forces (which the stages do not need)."""
@@ -694,8 +713,17 @@ class PlanarRig:
         return dy, _row_at(r0, q), _row_at(r1, q), self._normals_at(fz, mx, my, q)
 
     def _pivot_margin(self, y: Vec, j: int, sense: float) -> float:
-        """``mu*N_j - |f_j|``: >= 0 while foot j's friction can hold it."""
+        """``mu*N_j - |f_j|``: >= 0 while foot j's friction can hold it (in C when built)."""
+        nat = self._native
+        if nat is not None and j == self._pivot and sense == self._pivot_sense:
+            nat.sync(self)
+            out = nat.contact(y)
+            if out is None:
+                raise ModelError("planar model: singular equations of motion (pivot)")
+            self._last_normals = (out[0], out[1], out[2], out[3])
+            return self._mu * out[j] - math.hypot(out[4], out[5])
         _dy, fx, fy, n = self._pivot_solve(y, j, sense)
+        self._last_normals = n
         return self._mu * n[j] - math.hypot(fx, fy)
 
     def _pivot_rhs(self, y: Vec) -> Vec:
@@ -750,6 +778,18 @@ class PlanarRig:
         return self._slip_dy(y)
 
     def _step(self, y: Vec, h: float, k1: Vec) -> tuple[Vec, Vec, float]:
+        """One Dormand-Prince 5(4) step: (y5, k7 = f(y5), error norm); in C when built."""
+        nat = self._native
+        if nat is not None:
+            nat.sync(self)
+            out = nat.step(y, h, k1)
+            if out is None:
+                raise ModelError("planar model: singular equations of motion")
+            y5, k7, err, self._stages = out
+            return y5, k7, err
+        return self._py_step(y, h, k1)
+
+    def _py_step(self, y: Vec, h: float, k1: Vec) -> tuple[Vec, Vec, float]:
         """One Dormand-Prince 5(4) step on plain float lists: (y5, k7 = f(y5), error norm)."""
         f = (
             self._stick_rhs
@@ -778,7 +818,7 @@ class PlanarRig:
             u + h * (B1 * a + B3 * c + B4 * d + B5 * e + B6 * g)
             for u, a, c, d, e, g in z(y, k1, k3, k4, k5, k6)
         ]
-        self._stages = (k1, k3, k4, k5, k6)
+        self._stages = k1 + k3 + k4 + k5 + k6
         if self._stick:
             y5[: IW + 1] = y[: IW + 1]  # the body does not move at all
         elif self._pivot >= 0:
@@ -937,6 +977,7 @@ class PlanarRig:
         turning = y5[IW] * sense > 0.0
         holds = self._pivot_margin(y5, j, sense) >= 0.0
         if turning and holds:
+            self._check_lift(self._last_normals)
             self._accept(y5, h, k7)
             self._n_fresh += 1
             return
@@ -989,8 +1030,7 @@ class PlanarRig:
             if vx * rx + vy * ry <= 0.0:
                 feet_stop.append(i)
         if not body_stops and not feet_stop:
-            _dy, n = self._slip_rhs(y5)
-            self._check_lift(n)
+            self._check_lift(self._slip_normals(y5))
             self._accept(y5, h, k7)
             self._n_fresh += 1
             self._capture_slow_feet()
@@ -1017,8 +1057,7 @@ class PlanarRig:
         if body_stops and which != -1 and candidates[0][0] <= hs * (1.0 + 1e-9):
             which = -1  # a tie: the whole body stops (all feet at once, as in 1-D)
         y5, _k7, _e = self._step(y, hs, k1)
-        _dy, n = self._slip_rhs(y5)
-        self._check_lift(n)
+        self._check_lift(self._slip_normals(y5))
         self._accept(y5, hs, None)
         self._n_fresh = 0
         if which == -1:
@@ -1097,11 +1136,20 @@ class PlanarRig:
 
     def _dense(self, y: Vec, tau: float) -> Vec:
         """The full step's continuous extension (Shampine's, 4th order) at ``t + tau``."""
-        h, (k1, k3, k4, k5, k6), k7 = self._full_step
+        h, st, k7 = self._full_step
         w1, w3, w4, w5, w6, w7 = dense_weights(tau / h)
         out = [
-            u + h * (w1 * a + w3 * c + w4 * d + w5 * e + w6 * f + w7 * o)
-            for u, a, c, d, e, f, o in zip(y, k1, k3, k4, k5, k6, k7, strict=True)
+            u
+            + h
+            * (
+                w1 * st[i]
+                + w3 * st[10 + i]
+                + w4 * st[20 + i]
+                + w5 * st[30 + i]
+                + w6 * st[40 + i]
+                + w7 * k7[i]
+            )
+            for i, u in enumerate(y)
         ]
         if self._pivot >= 0:
             self._pin_to_pivot(out)
