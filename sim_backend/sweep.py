@@ -15,7 +15,7 @@ import csv
 import itertools
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,15 +112,31 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def run_grid(cases: Sequence[SweepCase], workers: int | None = None) -> list[SweepResult]:
-    """Run the cases on ``workers`` processes (all cores by default; 1: in this process)."""
+def run_grid(
+    cases: Sequence[SweepCase],
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[SweepResult]:
+    """Run the cases on ``workers`` processes (all cores by default; 1: in this process).
+
+    ``progress(done, total)`` is called after each case, in the cases' order.
+    """
     n = default_workers() if workers is None else workers
     if n < 1:
         raise UsageError(f"workers must be >= 1, got {n}")
+    out: list[SweepResult] = []
+
+    def collect(results: Iterable[SweepResult]) -> list[SweepResult]:
+        for r in results:
+            out.append(r)
+            if progress is not None:
+                progress(len(out), len(cases))
+        return out
+
     if n == 1 or len(cases) == 1:
-        return [run_case(c) for c in cases]
+        return collect(run_case(c) for c in cases)
     with ProcessPoolExecutor(max_workers=min(n, len(cases))) as pool:
-        return list(pool.map(run_case, cases))
+        return collect(pool.map(run_case, cases))
 
 
 COLUMNS = (
@@ -215,7 +231,10 @@ def _trend(values: Sequence[float]) -> str:
 def paper_grid(max_steps: int = 60_000) -> list[SweepCase]:
     """The paper's experiments (Fig. 3 and 4): both wheels, both senses, Table 2's surfaces."""
     return [
-        SweepCase(mu, d, w, 11.0, max_steps) for w in WHEELS for d in (1.0, -1.0) for _n, mu in TABLE2
+        SweepCase(mu, d, w, 11.0, max_steps)
+        for w in WHEELS
+        for d in (1.0, -1.0)
+        for _n, mu in TABLE2
     ]
 
 

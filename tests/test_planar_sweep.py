@@ -30,7 +30,9 @@ def test_tiny_grid_table_and_picture(tmp_path: Path) -> None:
 
 def test_workers_do_not_change_the_results() -> None:
     cases = grid([0.31, 0.4], [-1.0], ["long"], revs=2.0)
-    assert run_grid(cases, 1) == run_grid(cases, 2)
+    seen: list[tuple[int, int]] = []
+    assert run_grid(cases, 1) == run_grid(cases, 2, lambda n, total: seen.append((n, total)))
+    assert seen == [(1, 2), (2, 2)]  # progress after each case
 
 
 def test_bad_inputs_are_one_line_exit_2(tmp_path: Path) -> None:

@@ -26,8 +26,6 @@ PROGRESS_EVERY_S = 0.5
 """Seconds of rig time between two progress lines."""
 
 
-
-
 def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
     """The summary, one fact per line."""
     loop = result.loop

@@ -34,8 +34,6 @@ CSV_COLUMNS = (
 )
 
 
-
-
 def _positive_finite(name: str, value: float) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise UsageError(f"{name} must be a finite number > 0, got {value}")

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.errors import UsageError
+
+if TYPE_CHECKING:
+    from click._termui_impl import ProgressBar
 
 
 def _floats(text: str, what: str) -> list[float]:
@@ -59,6 +64,7 @@ def _floats(text: str, what: str) -> list[float]:
     show_default=True,
     help="Directory for sweep.csv, sweep.md and sweep.svg.",
 )
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
 @one_line_errors
 def command(
     mus: str,
@@ -68,6 +74,7 @@ def command(
     workers: int | None,
     max_steps: int,
     out_dir: Path,
+    no_progress: bool,
 ) -> None:
     """Run the grid, write the table and the picture, print one summary line."""
     from dataclasses import replace
@@ -76,6 +83,8 @@ def command(
 
     if max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
     cases = grid(
         _floats(mus, "mu"),
         _floats(duties, "duty"),
@@ -83,7 +92,21 @@ def command(
         revs,
     )
     cases = [replace(c, max_steps=max_steps) for c in cases]
-    results = run_grid(cases, workers)
+    bar: ProgressBar[int]
+    with click.progressbar(
+        length=len(cases),
+        label="sweep",
+        file=sys.stderr,
+        show_eta=True,
+        hidden=no_progress or not sys.stderr.isatty(),
+    ) as bar:
+        done = [0]
+
+        def on_progress(n: int, _total: int) -> None:
+            bar.update(n - done[0])
+            done[0] = n
+
+        results = run_grid(cases, workers, on_progress)
     csv_path, _md, svg_path = write_outputs(results, out_dir)
     bad = sum(r.status != "ok" for r in results)
     click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)

@@ -60,6 +60,7 @@ NO_POSE_MESSAGE = (
 REVERSE_SLACK_M = 0.05
 """Wrong-way travel allowed after the sense was flipped (the wheel brakes and reverses)."""
 
+
 @dataclass(frozen=True, slots=True)
 class GotoSettings:
     """Tuning of the goto controller (defaults suit the paper's rig; see the module notes)."""
