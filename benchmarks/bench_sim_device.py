@@ -3,7 +3,10 @@
 Run ``python benchmarks/bench_sim_device.py`` from the repository root (``--quick`` for a short
 run). The workload is the one the issue names: 1 kHz control (both wheels in closed-loop speed
 control on the physics), telemetry at 500 Hz on a 1 Mbaud line, a host reading the pty and
-sending heartbeats. Everything is measured in the same run, as ratios:
+sending heartbeats. The body is the device's default, the planar model (``--model line`` for the
+paper's 1-D model); ``--w1-speed 0`` keeps wheel 1 still, a run the planar model can follow for
+as long as it lasts (with wheel 1 driven it stops at the first pivot, which the benchmark then
+says, since a stopped model costs nothing). Everything is measured in the same run, as ratios:
 
 1. **core share in real time**: ``eccbridge sim``'s server loop (:class:`SimServer`: pty,
    ``select``, line pacing, device, physics) runs in a thread for a few seconds of wall time
@@ -31,12 +34,17 @@ from typing import Any
 import serial
 
 from eccbridge import protocol as p
+from sim_backend.device.body import BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import VirtualDevice
 from sim_backend.transports.options import SimOptions
 from sim_backend.transports.server import SimServer
 
 BAUD = 1_000_000
 TEL_HZ = 500
+MODEL: BodyModel = PlanarModel()
+"""The body (``--model``): the planar model by default, as the simulated device."""
+W1_SPEED = -8.0
+"""Wheel 1's speed setpoint (``--w1-speed``); wheel 0's is 10 rad/s."""
 
 
 @dataclass
@@ -62,24 +70,30 @@ class RealTime:
         )
 
 
-def setup_commands(ground_truth: bool) -> list[p.Message]:
+def setup_commands(ground_truth: bool, w1_speed: float) -> list[p.Message]:
     return [
         p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH),
         p.SetWatchdog(10000),
         p.SetTelemetry(TEL_HZ, 1 if ground_truth else 0),
-        p.SetSpeed(3, 10.0, -8.0),
+        p.SetSpeed(3, 10.0, w1_speed),
     ]
 
 
 def _client(
-    path: str, speed: float, ground_truth: bool, ready: Any, done: Any, out: Queue[tuple[int, int]]
+    path: str,
+    speed: float,
+    ground_truth: bool,
+    w1_speed: float,
+    ready: Any,
+    done: Any,
+    out: Queue[tuple[int, int]],
 ) -> None:
     """The host, in its own process: set up, then read and decode the pty, heartbeats on time."""
     port = serial.Serial(path, BAUD, timeout=0.05)
     dec = p.StreamDecoder()
     tel: list[int] = []
     try:
-        for seq, msg in enumerate(setup_commands(ground_truth), start=1):
+        for seq, msg in enumerate(setup_commands(ground_truth, w1_speed), start=1):
             port.write(p.encode(msg, seq))
         ready.set()
         beat = time.monotonic()
@@ -104,12 +118,12 @@ def real_time(speed: float, seconds: float, ground_truth: bool = False) -> RealT
     The clock starts once the host has opened the pty and sent its setup, so start-up time of
     the client process does not dilute the share.
     """
-    server = SimServer(SimOptions(baud=BAUD, speed=speed))
+    server = SimServer(SimOptions(MODEL, baud=BAUD, speed=speed))
     ctx = multiprocessing.get_context("spawn")
     queue: Queue[tuple[int, int]] = ctx.Queue()
     ready, done = ctx.Event(), ctx.Event()
     client = ctx.Process(
-        target=_client, args=(server.path, speed, ground_truth, ready, done, queue)
+        target=_client, args=(server.path, speed, ground_truth, W1_SPEED, ready, done, queue)
     )
     client.start()
     stopper = threading.Timer(seconds, server.stop)
@@ -129,13 +143,21 @@ def real_time(speed: float, seconds: float, ground_truth: bool = False) -> RealT
         stopper.cancel()
         done.set()
         server.close()
+    _warn_if_stopped(server.link.device)
     return RealTime(speed, wall, cpu, server.link.now_s, server.driver.max_lag_s, n_tel, lost)
+
+
+def _warn_if_stopped(dev: object) -> None:
+    """A stopped model costs nothing: say so, since the numbers then do not measure it."""
+    error = getattr(dev, "model_error", None)
+    if error is not None:
+        print(f"  (the model stopped during this run: {error})")
 
 
 def flat_out(device_s: float, ground_truth: bool = False) -> float:
     """Device seconds per CPU second with no pacing: the same device and line, host drained."""
-    link = SimOptions(baud=BAUD).build_link(measure_loop=True)
-    for seq, msg in enumerate(setup_commands(ground_truth), start=1):
+    link = SimOptions(MODEL, baud=BAUD).build_link(measure_loop=True)
+    for seq, msg in enumerate(setup_commands(ground_truth, W1_SPEED), start=1):
         link.host_write(p.encode(msg, seq))
     dec = p.StreamDecoder()
     ticks = int(device_s * 1000)
@@ -147,15 +169,22 @@ def flat_out(device_s: float, ground_truth: bool = False) -> float:
         dec.feed(link.host_read())
     cpu = time.process_time() - c0
     assert isinstance(link.device, VirtualDevice)
+    _warn_if_stopped(link.device)
     return device_s / cpu
 
 
 def main() -> None:
+    global MODEL, W1_SPEED
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (about 15 s in all)")
+    ap.add_argument("--model", choices=("planar", "line"), default="planar", help="the body")
+    ap.add_argument("--w1-speed", type=float, default=-8.0, help="wheel 1's setpoint, rad/s")
     args = ap.parse_args()
+    MODEL = PlanarModel() if args.model == "planar" else LineModel()
+    W1_SPEED = args.w1_speed
     secs = 2.0 if args.quick else 5.0
     print("eccbridge virtual device benchmark: 1 kHz control, 500 Hz telemetry, 1 Mbaud")
+    print(f"model={args.model}, speed setpoints: wheel 0 10 rad/s, wheel 1 {W1_SPEED:g} rad/s")
     print(f"python {sys.version.split()[0]}")
     print()
     print(

@@ -101,7 +101,8 @@ def test_motor_outputs_and_encoder_edges_close_the_loop(elf: str) -> None:
                 assert abs(counts[-1][0] - c0) < 30 and abs(counts[-1][1] - c1) < 30
         runs.append(counts)
     real, virtual = runs
-    assert max(abs(v[1]) for v in virtual) > 300  # it moved
+    # it moved: wheel 1 at -0.25 lifts the planar body's 0.5 kg transversal eccentric ~25 deg
+    assert max(abs(v[1]) for v in virtual) > 100
     for (a0, a1), (b0, b1) in zip(real, virtual, strict=True):
         assert abs(a0 - b0) <= 10 and abs(a1 - b1) <= 10, (real, virtual)
 

@@ -1,7 +1,7 @@
 """The paper's ``forth`` run through the real firmware agrees with the virtual device's run.
 
-Agreement, and why it is not bit-for-bit: both runs use the same physics code (LineRig, the same
-Table 3 parameters, 1 ms steps), but the firmware in simavr differs from the virtual device's
+Agreement, and why it is not bit-for-bit: both runs use the same physics code (the planar body,
+the same parameters, 1 ms steps), but the firmware in simavr differs from the virtual device's
 port of it in three measured ways: (1) its ticks fall on micros() of the emulated Timer0, a few
 microseconds to milliseconds off the virtual device's exact 1 ms grid (boot takes ~3 ms), so the
 profile starts at a slightly different physics step; (2) the duty reaches the physics one 1 ms
@@ -16,44 +16,14 @@ non-zero duty within 25 counts (~5 deg) everywhere, and the final displacement w
 from __future__ import annotations
 
 import bisect
-import csv
 import sys
 from pathlib import Path
-from typing import Any
 
 import pytest
-from click.testing import CliRunner
-
-import eccbridge.rig.client as rig_client
-from eccbridge.cli import main
 
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))
 from backends import firmware_elf
-
-PROFILE = Path(__file__).resolve().parents[1] / "examples" / "profiles" / "forth.toml"
-
-
-def run(
-    url: str, csv_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> tuple[Any, list[dict[str, str]]]:
-    """``eccbridge run`` in-process; returns the device it ran on and the CSV rows."""
-    links: list[Any] = []
-    real_open = rig_client.open_port
-
-    def recording_open(port: str, baud: int = rig_client.DEFAULT_BAUD) -> Any:
-        opened = real_open(port, baud)
-        links.append(opened.link)  # type: ignore[attr-defined]
-        return opened
-
-    monkeypatch.setattr(rig_client, "open_port", recording_open)
-    res = CliRunner().invoke(
-        main, ["run", "--port", url, "--profile", str(PROFILE), "--csv", str(csv_path),
-               "--no-progress"],
-    )  # fmt: skip
-    assert res.exit_code == 0, res.stderr
-    with csv_path.open() as f:
-        rows = list(csv.DictReader(f))
-    return links[-1].device, rows
+from forth_run import run
 
 
 def aligned(rows: list[dict[str, str]]) -> tuple[list[float], list[int]]:
@@ -69,7 +39,7 @@ def test_forth_through_the_firmware_agrees_with_the_virtual_device(
     elf = firmware_elf()
     real_dev, real_rows = run(f"sim://?firmware={elf}&lockstep=1", tmp_path / "fw.csv", monkeypatch)
     virt_dev, virt_rows = run("sim://?lockstep=1", tmp_path / "virtual.csv", monkeypatch)
-    x_real, x_virt = real_dev.rig.state.x_m, virt_dev.rig.state.x_m
+    x_real, x_virt = real_dev.body.truth().x_m, virt_dev.body.truth().x_m
     assert x_virt > 0.1  # "forth": towards +x
     assert abs(x_real - x_virt) <= 0.01 * abs(x_virt), (x_real, x_virt)
 

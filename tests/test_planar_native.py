@@ -6,12 +6,11 @@ import math
 import random
 
 import pytest
+from toolcheck import require_tool
 
 from sim_backend.model import planar_native
 from sim_backend.model.planar import PlanarMode, PlanarRig
 from sim_backend.model.planar_params import PlanarParams
-
-from toolcheck import require_tool
 
 
 @pytest.fixture(scope="module", autouse=True)

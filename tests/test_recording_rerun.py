@@ -126,22 +126,26 @@ def test_drawing_is_the_rig_at_its_true_angles(run_files: tuple[Path, Path]) -> 
         assert math.dist(f[0], f[1]) == pytest.approx(rd.FEET_LONGITUDINAL_M, abs=1e-6)
         assert math.dist(f[1], f[2]) == pytest.approx(rd.FEET_TRANSVERSAL_M, abs=1e-6)
     phis, disp = truth["/truth/angle"], truth["/truth/displacement"]
-    x0 = None
+    heading = truth["/truth/heading"]
+    start = None
+    turned = 0.0
     for k in range(0, masses.t_ns.size, 5):
         i = int(np.searchsorted(phis.t_ns, masses.t_ns[k]))
-        assert phis.t_ns[i] == masses.t_ns[k]
-        phi0, phi1 = phis.values[i]
-        dx = disp.values[i][0]
+        assert phis.t_ns[i] == masses.t_ns[k] == heading.t_ns[i] == disp.t_ns[i]
+        (dx, dy), theta = disp.values[i][:2], heading.values[i][0]
+        turned = max(turned, abs(theta))
         m = np.array(masses.values[k])
-        # Screen y is down: a mass hanging at phi = 0 is drawn below its axle (+y on screen).
-        a = rd.ECCENTRIC_RADIUS_M
-        (c0x, _), (c1x, _) = rd.ECCENTRIC_CENTRES_M
-        off0 = m[0] - np.array([c0x + a * math.sin(phi0), a * math.cos(phi0)])
-        off1 = m[1] - np.array([c1x + a * math.sin(phi1), a * math.cos(phi1)])
-        if x0 is None:
-            x0 = off0[0] - dx  # the body's x at the start
-        np.testing.assert_allclose(off0, [x0 + dx, 0.0], atol=1e-5)
-        np.testing.assert_allclose(off1, [x0 + dx, 0.0], atol=1e-5)
+        for wheel, phi in enumerate(phis.values[i]):
+            # each mass on its dial at the wheel's true angle, the dial turned with the case
+            # (heading) and moved with it; screen y is down: a mass hanging at phi = 0 of an
+            # unturned case is drawn below its axle (+y on screen)
+            local = rd.eccentric_rod_local(wheel, phi)[1:]
+            plane = rd.Pose2D(dx, dy, theta).apply(local)[0]
+            off = m[wheel] - np.array([plane[0], -plane[1]])
+            if start is None:
+                start = off  # the body's position at the start (the series are relative)
+            np.testing.assert_allclose(off, start, atol=1e-5)
+    assert turned > 0.01  # wheel 1 turned the case (the planar body): the dials turned with it
     trail = rb.read(rrd, "LineStrips2D:strips")["/rig/trail"]
     last = np.array(trail.values[-1][0])  # one strip a row
     assert last[-1, 0] - last[0, 0] > 0.03  # the trail follows the body towards +x
@@ -183,8 +187,8 @@ def test_simulate_saves_its_trajectory(tmp_path: Path) -> None:
 def test_goto_saves_a_recording(tmp_path: Path) -> None:
     rrd = tmp_path / "g.rrd"
     code, _, err = invoke(
-        "goto", "--port", "sim://?lockstep=1", "--target", "0.02", "--tolerance", "0.005",
-        "--save", str(rrd), "--no-progress",
+        "goto", "--port", "sim://?lockstep=1", "--target", "0.02",
+        "--tolerance", "0.005", "--save", str(rrd), "--no-progress",
     )  # fmt: skip
     assert code == 0, err
     assert rb.verify(rrd).returncode == 0

@@ -1,5 +1,6 @@
 """The virtual device as a simulated rig: it reproduces the model, reports only what the firmware
-could see, adds ground truth when asked, and gives wheel 1 its own dynamics (no effect on the body).
+could see, adds ground truth when asked; with ``model=line`` wheel 1 has its own dynamics on a fixed
+axle (no effect on the body). The planar body itself: ``test_sim_device_body.py``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from eccbridge import protocol as p
 from eccbridge.cli import main
 from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
+from sim_backend.device.body import LineModel, PlanarModel
 from sim_backend.device.core import VirtualDevice
 from sim_backend.model.encoder import Encoder
 from sim_backend.transports.protocol_sim import Serial as SimSerial
@@ -153,8 +155,8 @@ def test_sim_only_and_firmware_only_refusals() -> None:
     assert [(n.error, n.detail) for n in nacks] == [(4, 1), (8, 3)]
 
 
-def test_wheel_1_turns_on_its_own_axle_and_leaves_the_body_alone() -> None:
-    dev = VirtualDevice()
+def test_line_model_wheel_1_turns_on_its_own_axle_and_leaves_the_body_alone() -> None:
+    dev = VirtualDevice(LineModel())
     dec = p.StreamDecoder()
     dev.feed(p.encode(p.SetTelemetry(50, 1), 1))
     dev.feed(p.encode(p.SetDuty(2, 0.0, 1.0), 2))
@@ -171,15 +173,21 @@ def test_wheel_1_turns_on_its_own_axle_and_leaves_the_body_alone() -> None:
     assert 0.7 * free_speed < sum(late) / len(late) < free_speed
 
 
-def test_speed_control_holds_a_setpoint_on_the_physics() -> None:
-    dev = VirtualDevice()
+# The planar body's transversal eccentric (0.5 kg at 4.3 cm) is heavier than the fixed axle's
+# (0.25 kg at 2.5 cm): at full duty it averages about 9 rad/s, so it is held at 6 there.
+@pytest.mark.parametrize(("model", "setpoint"), [(PlanarModel(), 6.0), (LineModel(), 12.0)])
+def test_speed_control_holds_a_setpoint_on_the_physics(
+    model: PlanarModel | LineModel, setpoint: float
+) -> None:
+    dev = VirtualDevice(model)
     dec = p.StreamDecoder()
     dev.feed(p.encode(p.SetTelemetry(100, 0), 1))
-    dev.feed(p.encode(p.SetSpeed(2, 0.0, 12.0), 2))
+    dev.feed(p.encode(p.SetSpeed(2, 0.0, setpoint), 2))
     tel = [f.msg for f in run(dev, 3000, dec) if isinstance(f.msg, p.Telemetry)]
     late = [t.w1_rad_s for t in tel[-100:]]
-    assert sum(late) / len(late) == pytest.approx(12.0, abs=0.5)
-    assert all(t.mode1 == p.WheelMode.SPEED and t.sp1_rad_s == 12.0 for t in tel)
+    assert sum(late) / len(late) == pytest.approx(setpoint, abs=0.5)
+    assert all(t.mode1 == p.WheelMode.SPEED and t.sp1_rad_s == setpoint for t in tel)
+    assert dev.model_error is None
 
 
 def test_estop_cuts_the_motor_in_the_interrupt_even_with_a_stalled_loop() -> None:
@@ -214,13 +222,14 @@ def test_url_options_are_checked() -> None:
 
 
 def test_url_parameters_reach_the_model() -> None:
-    port = serial.serial_for_url("sim://?lockstep=1&mu=0.45&m_kg=1.5&w1_a_m=0.03&baud=500000")
+    url = "sim://?lockstep=1&model=line&mu=0.45&m_kg=1.5&w1_a_m=0.03&baud=500000"
+    port = serial.serial_for_url(url)
     try:
         assert isinstance(port, SimSerial)
         dev = port.link.device
-        assert isinstance(dev, VirtualDevice)
-        assert (dev.params.mu, dev.params.m_kg) == (0.45, 1.5)
-        assert dev.config.axle.w1_a_m == 0.03
+        assert isinstance(dev, VirtualDevice) and isinstance(dev.model, LineModel)
+        assert (dev.model.params.mu, dev.model.params.m_kg) == (0.45, 1.5)
+        assert dev.model.axle.w1_a_m == 0.03
         assert dev.fw.max_telemetry_hz == 714
     finally:
         port.close()

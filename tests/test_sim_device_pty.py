@@ -106,7 +106,8 @@ def test_sigterm_is_a_clean_exit_too() -> None:
 @pytest.mark.parametrize("args", [
     ["--speed", "fast"], ["--speed", "0"], ["--param", "nope=1"], ["--param", "mu"],
     ["--fault-dir", "sideways"], ["--tcp", "localhost:notaport"], ["--corrupt-rate", "2"],
-    ["--baud", "-5"], ["--bogus"],
+    ["--baud", "-5"], ["--bogus"], ["--model", "round"], ["--param", "m_kg=1.5"],
+    ["--model", "line", "--param", "cy_m=0.01"],
 ])  # fmt: skip
 def test_bad_options_are_one_line_and_exit_2(args: list[str]) -> None:
     result = subprocess.run(CMD + args, capture_output=True, text=True, timeout=30, check=False)

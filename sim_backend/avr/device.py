@@ -3,29 +3,24 @@
 :class:`FirmwareDevice` has the interface of :class:`~sim_backend.device.core.VirtualDevice`
 (``tick_s``, ``feed``, ``step``, ``drain``), so :class:`~sim_backend.transports.link.SimLink` and
 every transport serve it unchanged. One :meth:`step` is one slice of ``tick_s`` (1 ms = 16000
-cycles): the physics (the same :class:`~sim_backend.model.line.LineRig` and
-:class:`~sim_backend.device.axle.AxleWheel` as the virtual device) advances over the slice with
-the duty the H-bridges applied during the previous slice, the encoder edges of that motion are
+cycles): the physics (the same :class:`~sim_backend.device.body.Body` as the virtual device: by
+default the planar model driven by both wheels, with ``model=line`` the 1-D model and a fixed
+axle for wheel 1) advances over the slice with the duty the H-bridges applied during the previous
+slice, the encoder edges of that motion are
 spread over the slice, and then the AVR runs exactly to the slice's end. Time is the AVR's cycle
 count: a slow host only makes the run slower, never different.
 """
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
-from sim_backend.device.axle import AxleParams, AxleWheel
+from sim_backend.device.body import BodyModel, PlanarModel
 from sim_backend.model.encoder import Encoder
-from sim_backend.model.line import LineRig, RigState
-from sim_backend.model.params import Params
 
 from .harness import Avr
-
-log = logging.getLogger(__name__)
-
 
 EM_AVR = 83
 EF_AVR_ARCH_AVR5 = 5  # the ATmega328P's architecture (the Mega 2560's is avr6)
@@ -54,20 +49,18 @@ class FirmwareDevice:
     def __init__(
         self,
         elf: str | Path,
-        params: Params | None = None,
-        axle: AxleParams | None = None,
+        model: BodyModel | None = None,
         *,
         tick_s: float = 1.0 / fw.CONTROL_RATE_HZ,
-        initial: RigState | None = None,
     ) -> None:
         path = Path(elf)
         if not path.is_file():
             raise UsageError(f"firmware ELF not found: {path}")
         check_uno_elf(path)
         self.avr = Avr(path)
-        self.params = params or Params()
-        self.rig = LineRig(self.params, initial or RigState())
-        self.axle = AxleWheel(axle or AxleParams())
+        self.model: BodyModel = model or PlanarModel()
+        self.body = self.model.build()
+        """The physics of the body and both wheels (:mod:`sim_backend.device.body`)."""
         self.encoder = Encoder(fw.ENCODER_CPR)
         self._tick_s = tick_s
         self._slice = round(tick_s * self.avr.frequency)
@@ -75,7 +68,6 @@ class FirmwareDevice:
             raise UsageError(f"tick_s too small: {tick_s}")
         self.motor_duty = (0.0, 0.0)
         """Mean signed duty of each H-bridge over the last slice (what the physics uses next)."""
-        self.model_error: str | None = None
         self.ticks = 0
         self._pending = b""
 
@@ -85,12 +77,15 @@ class FirmwareDevice:
         return self._tick_s
 
     @property
+    def model_error(self) -> str | None:
+        """Why the body's model stopped, or None while it runs."""
+        return self.body.model_error
+
+    @property
     def counts(self) -> tuple[int, int]:
         """Encoder counts of the simulated wheels now (what the firmware has been shown)."""
-        return (
-            self.encoder.counts(self.rig.state.phi_rad),
-            self.encoder.counts(self.axle.phi_rad),
-        )
+        phi0, phi1 = self.body.wheel_angles
+        return self.encoder.counts(phi0), self.encoder.counts(phi1)
 
     def feed(self, data: bytes) -> None:
         """Bytes that reached the UART's pin; the harness clocks them in at the line rate."""
@@ -105,13 +100,7 @@ class FirmwareDevice:
     def step(self) -> None:
         """Physics over the slice, its encoder edges, then the AVR to the slice's end."""
         d0, d1 = self.motor_duty
-        if self.model_error is None:
-            try:
-                self.rig.advance(self._tick_s, d0)
-            except ModelError as exc:
-                self.model_error = str(exc)
-                log.warning("firmware device: the model stopped: %s", exc)
-        self.axle.advance(self._tick_s, d1)
+        self.body.advance(self._tick_s, d0, d1)
         end = (self.ticks + 1) * self._slice
         c0, c1 = self.counts
         self.avr.encoder_target(0, c0, end)

@@ -1,8 +1,10 @@
 """Wheel 1, the transversal eccentric, on an axle that does not move: its motor and pendulum only.
 
-The paper's 1-D model carries one eccentric; the transversal one turns the body, which needs the
-planar model (a later issue). Until then the virtual device still gives wheel 1 honest dynamics of
-its own, so that its encoder, speed estimate, PID and profiles behave as on the rig: a point mass
+The paper's 1-D model carries one eccentric; the transversal one turns the body, which is the
+planar model's part (:class:`~sim_backend.device.body.PlanarBody`, the default). With
+``model=line`` (:class:`~sim_backend.device.body.LineBody`) the simulated device still gives
+wheel 1 honest dynamics of its own, so that its encoder, speed estimate, PID and profiles behave
+as on the rig: a point mass
 ``m1`` at eccentricity ``a`` (Table 1: 2.5 cm) on a fixed axle, driven by the same kind of DC motor
 as wheel 0::
 

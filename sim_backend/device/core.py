@@ -11,29 +11,23 @@ It is a pure core: :meth:`feed` (bytes arriving at the UART), :meth:`step` (one 
 (lockstep URL, real-time pseudo-terminal, TCP) wraps the same object and a test can drive it tick
 by tick.
 
-Wheel 0 is the longitudinal eccentric and moves the body through
-:class:`~sim_backend.model.line.LineRig`; wheel 1 turns on a fixed axle (:mod:`.axle`) and
-does not move the body until the planar model.
+The physics is a :class:`~.body.Body` (:mod:`.body`): by default the planar model, in which
+wheel 0 (the longitudinal eccentric) and wheel 1 (the transversal one) both drive the body; with
+``model=line`` the paper's 1-D model for wheel 0 and a fixed axle for wheel 1.
 """
 
 from __future__ import annotations
 
-import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from eccbridge import protocol as p
-from eccbridge.errors import ModelError
 from sim_backend.model.encoder import Encoder
-from sim_backend.model.line import LineRig, Mode, RigState
-from sim_backend.model.params import Params
 
 from . import firmware as fw
-from .axle import AxleParams, AxleWheel
-
-log = logging.getLogger(__name__)
+from .body import BodyModel, PlanarModel
 
 MCUSR_PORF = 0x01
 MCUSR_EXTRF = 0x02
@@ -69,8 +63,6 @@ class DeviceConfig:
     boot_cause: int = MCUSR_PORF
     tx_ring_bytes: int = fw.TX_RING_BYTES
     trace: bool = False
-    axle: AxleParams = field(default_factory=AxleParams)
-    initial: RigState = field(default_factory=RigState)
 
 
 class VirtualDevice:
@@ -83,16 +75,15 @@ class VirtualDevice:
     telemetry goes out). The firmware's logic is :mod:`.firmware`, a port of the C++.
     """
 
-    def __init__(self, params: Params | None = None, config: DeviceConfig | None = None) -> None:
-        self.params = params or Params()
+    def __init__(self, model: BodyModel | None = None, config: DeviceConfig | None = None) -> None:
+        self.model: BodyModel = model or PlanarModel()
         self.config = config or DeviceConfig()
         cfg = self.config
         self.control_rate_hz = fw.CONTROL_RATE_HZ
         self._dt = 1.0 / self.control_rate_hz
         self.encoder = Encoder(fw.ENCODER_CPR)
-        self.rig = LineRig(self.params, cfg.initial)
-        self.axle = AxleWheel(cfg.axle)
-        self.model_error: str | None = None
+        self.body = self.model.build()
+        """The physics of the body and both wheels (:mod:`.body`)."""
         self.motor_duty = (0.0, 0.0)
         """What the H-bridges apply: the PWM-quantised duties, 0 while the ESTOP is latched."""
 
@@ -143,6 +134,11 @@ class VirtualDevice:
     def tick_s(self) -> float:
         """Device time per control tick."""
         return self._dt
+
+    @property
+    def model_error(self) -> str | None:
+        """Why the body's model stopped, or None while it runs."""
+        return self.body.model_error
 
     @property
     def t_us(self) -> int:
@@ -269,10 +265,8 @@ class VirtualDevice:
     def _read_raw(self) -> tuple[int, int]:
         """The encoders: counts of the true wheel angles (what the interrupt decoder holds)."""
         counts = self.encoder.counts
-        return (
-            fw.wrap_i32(counts(self.rig.state.phi_rad)),
-            fw.wrap_i32(counts(self.axle.phi_rad)),
-        )
+        phi0, phi1 = self.body.wheel_angles
+        return fw.wrap_i32(counts(phi0)), fw.wrap_i32(counts(phi1))
 
     def _motors_apply(self) -> None:
         """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
@@ -299,28 +293,18 @@ class VirtualDevice:
             self.fw.out.send(self._ground_truth(t_us))
 
     def _ground_truth(self, t_us: int) -> p.GroundTruth:
-        st = self.rig.state
-        if self.model_error is None:
-            forces = self.rig.forces(self.motor_duty[0])
-            normal, friction = forces.N_n, forces.F_n
-        else:
-            normal = friction = math.nan
+        g = self.body.truth()
         f32 = fw.f32
         return p.GroundTruth(
-            t_us, f32(st.x_m), 0.0, 0.0, f32(st.v_m_s), 0.0, 0.0, f32(normal), f32(friction),
-            0.0, f32(st.phi_rad), f32(self.axle.phi_rad), 0 if st.mode is Mode.STICK else 1, 0, 0,
+            t_us, f32(g.x_m), f32(g.y_m), f32(g.theta_rad), f32(g.vx_m_s), f32(g.vy_m_s),
+            f32(g.wz_rad_s), f32(g.normal_n), f32(g.friction_x_n), f32(g.friction_y_n),
+            f32(g.phi0_rad), f32(g.phi1_rad), g.contact, 0, 0,
         )  # fmt: skip
 
     def _physics(self) -> None:
         """The motors at the applied duties (zero-order hold over the tick), then the body."""
         d0, d1 = self.motor_duty
-        if self.model_error is None:
-            try:
-                self.rig.advance(self._dt, d0)
-            except ModelError as exc:
-                self.model_error = str(exc)
-                log.warning("virtual device: the model stopped: %s", exc)
-        self.axle.advance(self._dt, d1)
+        self.body.advance(self._dt, d0, d1)
 
 
 def _is_estop_frame(seg: bytes) -> bool:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,22 +102,7 @@ class Params:
 
     def with_toml(self, path: str | Path) -> Params:
         """A copy with the values of a TOML file of top-level ``NAME = number`` lines."""
-        path = Path(path)
-        try:
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise UsageError(f"cannot read parameter file {path}: {exc.strerror}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise UsageError(f"parameter file {path} is not valid TOML: {exc}") from exc
-        values: dict[str, float] = {}
-        for name, value in data.items():
-            if name not in _SPEC:
-                raise UsageError(f"parameter file {path}: {_unknown(name)}")
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise UsageError(f"parameter file {path}: {name} must be a number, got {value!r}")
-            values[name] = float(value)
-        return self.with_values(values)
+        return self.with_values(read_toml_values(path, _SPEC, _unknown))
 
     @classmethod
     def from_sources(
@@ -132,6 +117,32 @@ class Params:
     def as_dict(self) -> dict[str, float]:
         """The values by name, in Table 3's order."""
         return {name: getattr(self, name) for name in _SPEC}
+
+
+def read_toml_values(
+    path: str | Path, names: Collection[str], unknown: Callable[[str], str]
+) -> dict[str, float]:
+    """The ``NAME = number`` lines of a TOML parameter file, each name one of ``names``.
+
+    ``unknown(name)`` words the error for a name not in ``names``; every error is one
+    :class:`UsageError` naming the file.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise UsageError(f"cannot read parameter file {path}: {exc.strerror}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"parameter file {path} is not valid TOML: {exc}") from exc
+    values: dict[str, float] = {}
+    for name, value in data.items():
+        if name not in names:
+            raise UsageError(f"parameter file {path}: {unknown(name)}")
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise UsageError(f"parameter file {path}: {name} must be a number, got {value!r}")
+        values[name] = float(value)
+    return values
 
 
 def _unknown(name: str) -> str:

@@ -291,8 +291,14 @@ class PlanarRig:
         c, s = math.cos(y[ITH]), math.sin(y[ITH])
         return sum(n), c * px - s * py, s * px + c * py
 
-    def advance(self, dt_s: float, duty1: float, duty2: float = 0.0) -> PlanarState:
-        """Integrate over ``dt_s`` seconds with the motors at the two duties (signed, [-1, 1])."""
+    def advance(
+        self, dt_s: float, duty1: float, duty2: float = 0.0, *, max_steps: int | None = None
+    ) -> PlanarState:
+        """Integrate over ``dt_s`` seconds with the motors at the two duties (signed, [-1, 1]).
+
+        ``max_steps`` bounds this advance's integrator steps (a real-time caller's budget);
+        beyond it, or beyond the rig's own ``max_steps`` in total, a :class:`ModelError`.
+        """
         if not 0.0 <= dt_s < math.inf:
             raise UsageError(f"advance: dt_s must be finite and >= 0, got {dt_s}")
         d1, d2 = check_duty(duty1), check_duty(duty2)
@@ -303,7 +309,7 @@ class PlanarRig:
             self._k1 = None
             if self._stick:
                 self._needs_resolve = True
-        self._integrate(self._t + dt_s)
+        self._integrate(self._t + dt_s, max_steps)
         return self.state
 
     def run(
@@ -850,24 +856,36 @@ class PlanarRig:
         one foot when the minimiser is such a pivot and foot j's friction can hold it, else a
         slide of all four feet.
         """
-        y = self._y
         self._pivot = -1
-        sig, d = self._stick_sigma(y)
-        if sig > 0.0:  # 0 is where an event was located: on the cone, the slide begins
+        sig, d = self._stick_sigma(self._y)
+        if sig > 0.0:
             if not self._stick:
                 self.transition_count += 1
             self._stick = True
+            self._k1 = None
+            self._needs_resolve = False
         else:
-            foot = self._gauge_foot
-            if foot >= 0:
-                sense = -1.0 if d[2] > 0.0 else 1.0
-                if self._pivot_holds(y, foot, sense):
-                    self._start_pivot(foot, sense)
-                else:
-                    _dy, fx, fy, _n = self._pivot_solve(y, foot, sense)
-                    self._start_slide((-d[0], -d[1], -d[2]), foot, (fx, fy))
+            self._start_moving(d)
+
+    def _start_moving(self, d: tuple[float, float, float]) -> None:
+        """Leave rest along ``-d``, the friction power's minimiser (see _resolve_at_rest).
+
+        Called without a second look at the cone after a located stick -> slip event: the
+        gauge's last digits depend on its warm start, and a body that does not really move
+        is caught by the graze rule instead.
+        """
+        y = self._y
+        self._pivot = -1
+        foot = self._gauge_foot
+        if foot >= 0:
+            sense = -1.0 if d[2] > 0.0 else 1.0
+            if self._pivot_holds(y, foot, sense):
+                self._start_pivot(foot, sense)
             else:
-                self._start_slide((-d[0], -d[1], -d[2]))
+                _dy, fx, fy, _n = self._pivot_solve(y, foot, sense)
+                self._start_slide((-d[0], -d[1], -d[2]), foot, (fx, fy))
+        else:
+            self._start_slide((-d[0], -d[1], -d[2]))
         self._k1 = None
         self._needs_resolve = False
 
@@ -898,8 +916,11 @@ class PlanarRig:
         self._pivot = -1
         self._needs_resolve = True
 
-    def _integrate(self, t_end: float) -> None:
+    def _integrate(self, t_end: float, budget: int | None = None) -> None:
         self._n_fresh = 0
+        limit = self._max_steps
+        if budget is not None:
+            limit = self.steps + budget if limit is None else min(limit, self.steps + budget)
         while self._t < t_end:
             if self._needs_resolve:
                 self._resolve_at_rest()
@@ -921,8 +942,11 @@ class PlanarRig:
             y5, k7, err = self._step(y, h, k1)
             self._full_step = (h, self._stages, k7)
             self.steps += 1
-            if self._max_steps is not None and self.steps > self._max_steps:
-                raise ModelError(f"t = {self._t:.6f} s: more than {self._max_steps} steps")
+            if limit is not None and self.steps > limit:
+                raise ModelError(
+                    f"t = {self._t:.6f} s: the integrator's step limit was reached "
+                    f"({self.steps} steps)"
+                )
             if not math.isfinite(err) or err > 1.0:
                 self.rejected += 1
                 fac = 0.2 if not math.isfinite(err) else max(0.2, 0.9 * err**-0.2)
@@ -968,7 +992,8 @@ class PlanarRig:
         hs = self._locate(y, k1, h, self._sig_of)
         y5, _k7, _e = self._step(y, hs, k1)
         self._accept(y5, hs, None)
-        self._needs_resolve = True
+        _sig, d = self._stick_sigma(self._y)
+        self._start_moving(d)
         self._n_fresh = 0
 
     def _after_pivot_step(self, y: Vec, k1: Vec, h: float, y5: Vec, k7: Vec) -> None:

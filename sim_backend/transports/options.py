@@ -3,8 +3,12 @@
 Every option has one name (the URL query key; the CLI spells it with dashes) and one parser, so
 ``sim://?mu=0.3&drop_rate=0.01`` and ``eccbridge sim --mu 0.3 --drop-rate 0.01`` cannot drift
 apart, and a bad value gives the same one-line :class:`~eccbridge.errors.UsageError` from both.
-Model parameters are the names of :class:`~sim_backend.model.params.Params` (wheel 0 and the
-body) and :class:`~sim_backend.device.axle.AxleParams` (wheel 1, prefixed ``w1_``).
+``model`` picks the body's physics (:mod:`sim_backend.device.body`): ``planar`` (the default,
+both wheels drive the body) or ``line`` (the paper's 1-D model). Model parameters are the names
+of that model: for ``planar`` those of :class:`~sim_backend.model.planar_params.PlanarParams`,
+for ``line`` those of :class:`~sim_backend.model.params.Params` (wheel 0 and the body) and
+:class:`~sim_backend.device.axle.AxleParams` (wheel 1, prefixed ``w1_``). Names such as ``mu``
+belong to both.
 """
 
 from __future__ import annotations
@@ -13,14 +17,17 @@ import math
 import urllib.parse
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TypeVar
 
 from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
+from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
-from sim_backend.model.params import Params
+from sim_backend.model.params import Params, read_toml_values
+from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 from sim_backend.transports.link import DeviceCore, SimLink
 
 _T = TypeVar("_T")
@@ -46,10 +53,17 @@ def _float(text: str) -> float:
     return value
 
 
-def _choice(text: str) -> str:
-    if text not in FAULT_DIRECTIONS:
-        raise ValueError(f"{text!r} is not one of {', '.join(FAULT_DIRECTIONS)}")
-    return text
+def _one_of(choices: tuple[str, ...]) -> Callable[[str], str]:
+    def parse(text: str) -> str:
+        if text not in choices:
+            raise ValueError(f"{text!r} is not one of {', '.join(choices)}")
+        return text
+
+    return parse
+
+
+_choice = _one_of(FAULT_DIRECTIONS)
+_model = _one_of(MODELS)
 
 
 # name -> (parser, default shown in docs, help)
@@ -66,17 +80,28 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "fault_dir": (_choice, "both", "where corruption and drops apply: both, to_device, to_host"),
     "seed": (_int, "0", "seed of the fault generator (runs replay exactly)"),
     "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
+    "model": (_model, MODELS[0], "the body's physics: planar (both wheels) or line (1-D, paper)"),
 }
 
-MODEL_NAMES: tuple[str, ...] = Params.names() + AxleParams.names()
+PLANAR_NAMES: tuple[str, ...] = tuple(PLANAR_SPEC)
+"""Model parameters of ``model=planar``."""
+LINE_NAMES: tuple[str, ...] = Params.names() + AxleParams.names()
+"""Model parameters of ``model=line``."""
+MODEL_NAMES: tuple[str, ...] = PLANAR_NAMES + tuple(n for n in LINE_NAMES if n not in PLANAR_NAMES)
+"""Every model parameter name of either model (each belongs to one or both)."""
+
+
+def model_names(model: str) -> tuple[str, ...]:
+    """The parameter names of ``model`` (``planar`` or ``line``)."""
+    return PLANAR_NAMES if model == "planar" else LINE_NAMES
 
 
 @dataclass(frozen=True, slots=True)
 class SimOptions:
     """Everything that configures one simulated rig and its line."""
 
-    params: Params = field(default_factory=Params)
-    axle: AxleParams = field(default_factory=AxleParams)
+    model: BodyModel = field(default_factory=PlanarModel)
+    """The body's physics and its parameters (:mod:`sim_backend.device.body`)."""
     baud: int = fw.BAUD
     speed: float = 1.0
     lockstep: bool = False
@@ -98,16 +123,15 @@ class SimOptions:
         if self.firmware is not None:
             from sim_backend.avr.device import FirmwareDevice
 
-            elf, params, axle = self.firmware, self.params, self.axle
-            return lambda: FirmwareDevice(elf, params, axle)
+            elf, model = self.firmware, self.model
+            return lambda: FirmwareDevice(elf, model)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
             measure_loop=measure_loop,
-            axle=self.axle,
         )
-        params = self.params
-        return lambda: VirtualDevice(params, config)
+        model = self.model
+        return lambda: VirtualDevice(model, config)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""
@@ -123,22 +147,20 @@ def from_items(
     items: Iterable[tuple[str, str]],
     *,
     allow_lockstep: bool = True,
-    base_params: Params | None = None,
+    param_file: str | Path | None = None,
 ) -> SimOptions:
     """Options from ``(name, text)`` pairs (URL query items or CLI values); later ones win.
 
-    Model parameters apply on top of ``base_params`` (default: Table 3).
+    Model parameters (names of the chosen ``model``) apply on top of the model's defaults and of
+    ``param_file``, a TOML file of ``NAME = number`` lines (``eccbridge sim --params``).
     """
-    model: dict[str, str] = {}
+    params: dict[str, str] = {}
     text_of: dict[str, str] = {}
     for name, text in items:
-        if name in MODEL_NAMES:
-            model[name] = text
-        elif name in OPTIONS and (allow_lockstep or name != "lockstep"):
+        if name in OPTIONS and (allow_lockstep or name != "lockstep"):
             text_of[name] = text
         else:
-            known = ", ".join([*OPTIONS, *MODEL_NAMES])
-            raise UsageError(f"unknown simulator option {name!r} (known: {known})")
+            params[name] = text  # checked below, against the chosen model's names
 
     def value(name: str, parse: Callable[[str], _T], default: _T) -> _T:
         if name not in text_of:
@@ -148,16 +170,14 @@ def from_items(
         except ValueError as exc:
             raise UsageError(f"simulator option {name}: {exc}") from None
 
-    params = (base_params or Params()).with_overrides(
-        f"{k}={v}" for k, v in model.items() if k in Params.names()
-    )
-    axle_values: dict[str, float] = {}
-    for k, v in model.items():
-        if k in AxleParams.names():
-            try:
-                axle_values[k] = float(v)
-            except ValueError:
-                raise UsageError(f"parameter {k}: {v!r} is not a number") from None
+    model = value("model", _model, MODELS[0])
+    names = model_names(model)
+    for name in params:
+        if name not in names:
+            raise UsageError(_unknown(name, model, [*OPTIONS, *names]))
+    if param_file is not None:
+        from_file = read_toml_values(param_file, names, lambda n: _unknown(n, model, names))
+        params = {**{k: repr(v) for k, v in from_file.items()}, **params}
     disconnect = value("disconnect_after_s", _float_or_none, None)
     faults = FaultConfig(
         corrupt_rate=value("corrupt_rate", _float, 0.0),
@@ -169,8 +189,7 @@ def from_items(
         seed=value("seed", _int, 0),
     )
     return SimOptions(
-        params=params,
-        axle=AxleParams().with_values(axle_values),
+        model=_body_model(model, params),
         baud=value("baud", _int, fw.BAUD),
         speed=value("speed", _float, 1.0),
         lockstep=value("lockstep", _bool, False),
@@ -178,6 +197,29 @@ def from_items(
         faults=faults,
         firmware=value("firmware", str, None) or None,
     )
+
+
+def _unknown(name: str, model: str, known: Iterable[str]) -> str:
+    """The one-line error for a name that is no option (or no parameter) of ``model``."""
+    if name in MODEL_NAMES:
+        other = next(m for m in MODELS if m != model)
+        return f"parameter {name!r} belongs to model={other}, not model={model}"
+    return f"unknown simulator option {name!r} (model={model}; known: {', '.join(known)})"
+
+
+def _body_model(model: str, texts: dict[str, str]) -> BodyModel:
+    """The chosen model with its parameters (names already checked) from their texts."""
+    if model == "planar":
+        return PlanarModel(PlanarParams().with_overrides(f"{k}={v}" for k, v in texts.items()))
+    params = Params().with_overrides(f"{k}={v}" for k, v in texts.items() if k in Params.names())
+    axle_values: dict[str, float] = {}
+    for k, v in texts.items():
+        if k in AxleParams.names():
+            try:
+                axle_values[k] = float(v)
+            except ValueError:
+                raise UsageError(f"parameter {k}: {v!r} is not a number") from None
+    return LineModel(params, AxleParams().with_values(axle_values))
 
 
 def _float_or_none(text: str) -> float | None:
@@ -197,8 +239,11 @@ def parse_url(url: str) -> SimOptions:
     return from_items(items)
 
 
-def describe_model(name: str) -> tuple[str, str]:
-    """``(unit, description)`` of a model parameter name."""
+def describe_model(name: str, model: str = MODELS[0]) -> tuple[str, str]:
+    """``(unit, description)`` of a model parameter name (of ``model`` if it has it)."""
+    if name in PLANAR_SPEC and (model == "planar" or name not in LINE_NAMES):
+        unit, desc, _src, _low, _inc = PLANAR_SPEC[name]
+        return unit, desc
     if name in Params.names():
         return Params.describe(name)
     return AxleParams.describe(name)

@@ -47,6 +47,13 @@ _VALUE_OPTIONS = (
     ("--fault-dir", "fault_dir", "DIR", "Corrupt/drop: both, to_device or to_host [both]."),
     ("--seed", "seed", "N", "Seed of the fault generator [0]."),
     ("--firmware", "firmware", "PATH.elf", "Run this firmware ELF in simavr (lockstep physics)."),
+    (
+        "--model",
+        "model",
+        "NAME",
+        "Body physics: planar (both wheels move the body) or line (the paper's 1-D model, "
+        "wheel 1 on a fixed axle) [planar].",
+    ),
 )
 
 
@@ -74,7 +81,7 @@ def _options(func: Any) -> Any:
     "overrides",
     multiple=True,
     metavar="NAME=VALUE",
-    help="Override one model parameter (repeatable), e.g. --param w1_m1_kg=0.3.",
+    help="Override one parameter of the --model (repeatable), e.g. --param cy_m=0.01.",
 )
 @click.option(
     "--params",
@@ -82,7 +89,7 @@ def _options(func: Any) -> Any:
     default=None,
     metavar="FILE.toml",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="TOML file of body/wheel-0 parameters, applied before --param.",
+    help="TOML file of the --model's parameters (NAME = number), applied before --param.",
 )
 @_options
 @one_line_errors
@@ -98,7 +105,6 @@ def command(
     Prints the device path first (then the TCP URL with --tcp). Open it with any serial program,
     e.g. pyserial or picocom, like the Arduino's port.
     """
-    from sim_backend.model.params import Params
     from sim_backend.transports.options import MODEL_NAMES, from_items
     from sim_backend.transports.server import SimServer
 
@@ -113,8 +119,7 @@ def command(
         items.append((name, text.strip()))
     if mu is not None:
         items.append(("mu", mu))
-    base = Params.from_sources(params_file, ())
-    options = from_items(items, allow_lockstep=False, base_params=base)
+    options = from_items(items, allow_lockstep=False, param_file=params_file)
     address = _parse_tcp(tcp) if tcp is not None else None
 
     try:
@@ -136,7 +141,7 @@ def command(
         sys.stdout.flush()
         click.echo(
             f"eccbridge sim: serving the simulated rig on {server.path} at {options.baud} baud, "
-            f"speed x{options.speed:g} (Ctrl-C to stop)",
+            f"speed x{options.speed:g}, model {options.model.name} (Ctrl-C to stop)",
             err=True,
         )
         reason = server.serve()

@@ -67,6 +67,8 @@ FLAG_BITS = tuple(int(f) for f in p.TelemetryFlag)
 
 TRUTH_EXTRA = ("phi0_rad", "phi1_rad", "normal_n", "friction_x_n", "friction_y_n", "contact")
 """Ground-truth fields a live sample carries beyond the CSV's ``x_m, y_m, theta_rad``."""
+CONTACT_NAME = "contact (0 stick, 1 slip, 2 pivot)"
+"""The contact series' name: ``GROUND_TRUTH.contact``'s codes (the 1-D model has only 0 and 1)."""
 
 # Screen y points down in Rerun's 2D views; the drawing's geometry has y up.
 _FLIP = np.array([1.0, -1.0])
@@ -328,7 +330,7 @@ class ColumnLogger:
             self._series(bp.TRUE_ANGLE, t, phis, ("phi0 (truth)", "phi1 (truth)"))
             force = _f64(cols, "normal_n", "friction_x_n", "friction_y_n")
             self._series(bp.FORCE, t, force, ("normal", "friction x", "friction y"))
-            self._series(bp.CONTACT, t, _f64(cols, "contact"), ("slip",))
+            self._series(bp.CONTACT, t, _f64(cols, "contact"), (CONTACT_NAME,))
         if phis is None:
             phis = angle
         if pose is None:
@@ -353,7 +355,7 @@ class ColumnLogger:
         self._series(bp.TORQUE, t, _f64(cols, "M_n_m"), ("motor torque",))
         mode = np.asarray(cols["mode"])
         slip = (mode == "slip") if mode.dtype.kind in "US" else mode.astype(np.float64) != 0
-        self._series(bp.CONTACT, t, slip.astype(np.float64)[:, None], ("slip",))
+        self._series(bp.CONTACT, t, slip.astype(np.float64)[:, None], (CONTACT_NAME,))
         phi = np.asarray(cols["phi_rad"], dtype=np.float64)
         self._draw(t, pose, phi, None)
 
