@@ -627,6 +627,29 @@ class PlanarRig:
             self._gauge_foot = foot
         return 1.0 / h, d
 
+    def _surely_holds(self, y: Vec) -> bool:
+        """A cheap certificate that the body at rest stays at rest, far from the cone's edge.
+
+        The weighted least-norm friction distribution (``f_j = mu*N_j*B_j^T lambda``, one 3x3
+        solve) carries the load; if every foot needs under 98 % of its cone, gamma is at most
+        that, so the exact gauge (Weiszfeld's iteration) is only needed near the edge.
+        """
+        (wx, wy, wz), n = self._stick_load(y)
+        self._check_lift(n)
+        mu = self._mu
+        g00 = g22 = g02 = g12 = 0.0
+        for (fx, fy), nj in zip(self._feet, n, strict=True):
+            cj = mu * nj
+            g00 += cj
+            g22 += cj * (fx * fx + fy * fy)
+            g02 -= cj * fy
+            g12 += cj * fx
+        if g00 <= 0.0:
+            return False
+        lam = _solve3((g00, 0.0, g02, -wx), (0.0, g00, g12, -wy), (g02, g12, g22, -wz))
+        worst = max(math.hypot(lam[0] - fy * lam[2], lam[1] + fx * lam[2]) for fx, fy in self._feet)
+        return worst < 0.98
+
     def _stick_sigma(self, y: Vec) -> tuple[float, tuple[float, float, float]]:
         wr, n = self._stick_load(y)
         self._check_lift(n)
@@ -984,6 +1007,9 @@ class PlanarRig:
             self._graze_pending = False
             self._accept(y5, h, k7)
             self._needs_resolve = True
+            return
+        if self._surely_holds(y5):
+            self._accept(y5, h, k7)
             return
         sig_end, _d = self._stick_sigma(y5)
         if sig_end >= 0.0:
