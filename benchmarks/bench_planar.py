@@ -32,13 +32,22 @@ def _x_real_time(chunk_s: float | None, wheel: int) -> float:
     return SIM_S / (time.perf_counter() - t0)
 
 
+REPEATS = 3  # a shared 2-core machine is noisy: best and median of three runs
+
+
+def _best_median(chunk_s: float | None, wheel: int) -> tuple[float, float]:
+    xs = sorted(_x_real_time(chunk_s, wheel) for _ in range(REPEATS))
+    return xs[-1], xs[len(xs) // 2]
+
+
 def main() -> None:
+    print(f"planar model, {SIM_S:g} s runs from rest at mu = 0.31, best / median of {REPEATS}:")
     for wheel, name in ((1, "longitudinal"), (2, "transversal")):
-        one = _x_real_time(None, wheel)
-        ms = _x_real_time(1e-3, wheel)
+        one, one_med = _best_median(None, wheel)
+        ms, ms_med = _best_median(1e-3, wheel)
         print(
-            f"planar model, {SIM_S:g} s {name} run: {one:.1f}x real time (one advance), "
-            f"{ms:.1f}x (1 ms advances); goal 50x"
+            f"  {name}: {one:.1f}x / {one_med:.1f}x real time (one advance), "
+            f"{ms:.1f}x / {ms_med:.1f}x (1 ms advances); goal 50x"
         )
     cases = paper_grid()
     walls = {}
