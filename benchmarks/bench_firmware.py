@@ -31,6 +31,7 @@ from eccbridge import protocol as p
 from sim_backend.avr.build import build_firmware
 from sim_backend.avr.device import FirmwareDevice
 from sim_backend.avr.harness import VECTOR_NAMES
+from sim_backend.device.body import LineModel
 from sim_backend.transports.options import SimOptions
 
 PERIOD = 16000  # cycles per 1 ms control tick
@@ -55,7 +56,9 @@ class Result:
 def measure(
     elf: Path, baud: int, label: str, seconds: float, *, tel_hz: int = 65535, warmup: float = 0.4
 ) -> Result:
-    link = SimOptions(firmware=str(elf), baud=baud).build_link()
+    # model=line: both wheels flat out lift a foot of the planar model after about 2 s, which
+    # stops its wheels; the 1-D model keeps both spinning, so the edge rate is the highest
+    link = SimOptions(firmware=str(elf), baud=baud, model=LineModel()).build_link()
     dev = link.device
     assert isinstance(dev, FirmwareDevice)
     seq = 0
