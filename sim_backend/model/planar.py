@@ -33,13 +33,23 @@ with (ax, ay) the acceleration of O and eps = theta''):
   which a slide starts (the slide goes along ``-d``, maximal dissipation), including a pivot about
   one foot.
 
-Contact events: stick -> slip where ``1 - gamma`` crosses 0; slip -> stick where the body's twist
-(VX, VY, R*omega_z) turns against its direction at the start of the step (its projection on it
-crosses 0), located on the step length by Illinois regula falsi; the small perpendicular rest of
-the twist at that point is set to 0 ("capture") and recorded as ``max_capture_m_s``. In 1-D this
-is exactly the paper's ``v = 0``. Near a foot's zero velocity (pivoting) its sliding direction is
-regularised as ``(v_j + v_reg*u_j)/|...|`` with u_j the foot's velocity in the remembered slide
-direction and ``v_reg`` = 1e-6 m/s by default; this is the only approximation in slip.
+* friction, pivot (one foot j at rest, the body turning about it): foot j's velocity is held at
+  0, the other feet slide along ``sign(omega) * z x (r_i - r_j)``, foot j's friction is unknown;
+  the yaw balance about foot j is one linear equation in eps (the wheel rows substituted), the
+  momentum rows then give foot j's friction, which must stay within ``mu*N_j``.
+
+Contact events (docs/planar-model.md has the full list): stick -> moving where ``1 - gamma``
+crosses 0; pivot -> rest where omega crosses 0, pivot -> slide where foot j's friction reaches
+its cone; slide -> rest where the body's twist turns against its direction at the start of the
+step (in 1-D exactly the paper's ``v = 0``), slide -> pivot where one foot's velocity does and
+the pivot holds there. Roots are located on the step's continuous extension, then by Illinois
+regula falsi on the step length; the small rest of the velocity dropped there is recorded as
+``max_capture_m_s``. The only approximation of the contact law is the slide's regularisation:
+``s_j = (v_j + v_reg*u_j)/max(|v_j + v_reg*u_j|, v_reg)``, u_j the foot's direction when the
+slide started, ``v_reg`` = 1e-4 m/s by default (measured effect in the docs).
+
+The step itself runs in C when gcc is at hand (:mod:`.planar_native`); this module's Python step
+is the reference.
 """
 
 from __future__ import annotations
