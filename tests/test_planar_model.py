@@ -138,6 +138,15 @@ def test_bad_inputs() -> None:
         PlanarParams().with_overrides(["nope=1"])
     with pytest.raises(UsageError):
         PlanarRig(PlanarParams()).advance(-1.0, 1.0)
+    with pytest.raises(UsageError, match="max_steps"):
+        PlanarRig(PlanarParams()).advance(0.1, 1.0, max_steps=0)
+
+
+def test_per_advance_step_limit_stops_the_model() -> None:
+    rig = PlanarRig(PlanarParams(mu=0.31))
+    rig.advance(0.5, 1.0, max_steps=10_000)  # enough
+    with pytest.raises(ModelError, match="step limit"):
+        rig.advance(1.0, 1.0, max_steps=3)
 
 
 def test_lift_off_is_an_error() -> None:

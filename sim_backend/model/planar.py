@@ -311,6 +311,8 @@ class PlanarRig:
         """
         if not 0.0 <= dt_s < math.inf:
             raise UsageError(f"advance: dt_s must be finite and >= 0, got {dt_s}")
+        if max_steps is not None and max_steps < 1:
+            raise UsageError(f"advance: max_steps must be >= 1, got {max_steps}")
         d1, d2 = check_duty(duty1), check_duty(duty2)
         if d1 != self._d1 or d2 != self._d2:
             self._d1, self._d2 = d1, d2
@@ -463,13 +465,9 @@ class PlanarRig:
 
     def _slip_normals(self, y: Vec) -> tuple[float, float, float, float]:
         """Slip: the normal forces at ``y`` (in C when built)."""
-        nat = self._native
-        if nat is None:
+        if self._native is None:
             return self._slip_rhs(y)[1]
-        nat.sync(self)
-        out = nat.contact(y)
-        if out is None:
-            raise ModelError("planar model: singular equations of motion")
+        out = self._native_contact(y)
         self._last_friction_body = (out[6], out[7])
         return out[0], out[1], out[2], out[3]
 
@@ -506,18 +504,14 @@ class PlanarRig:
             tz_x += tz * gx
             tz_y += tz * gy
         mu = self._mu
-        sx_f, sy_f, tz_f = 0.25 * mu * sx_f, 0.25 * mu * sy_f, 0.25 * mu * tz_f
-        sx_x, sy_x, tz_x = mu * sx_x, mu * sy_x, mu * tz_x
-        sx_y, sy_y, tz_y = mu * sx_y, mu * sy_y, mu * tz_y
-        r0 = [a + sx_f * f + sx_x * b + sx_y * d for a, f, b, d in zip(px, fz, my, mx, strict=True)]
-        r1 = [a + sy_f * f + sy_x * b + sy_y * d for a, f, b, d in zip(py, fz, my, mx, strict=True)]
-        r2 = [a + tz_f * f + tz_x * b + tz_y * d for a, f, b, d in zip(lz, fz, my, mx, strict=True)]
-        # block structure: wheel 1's row has no ay, phi2'' terms and wheel 2's no ax, phi1'';
-        # solve each for its wheel's acceleration (coefficient m_k a_k**2 > 0) and substitute,
-        # leaving a 3x3 system in (ax, ay, eps)
-        i1, i2 = 1.0 / e1[_P1], 1.0 / e2[_P2]
-        b1x, b1e, b1c = e1[_AX] * i1, e1[_EPS] * i1, e1[_C] * i1  # phi1'' = -(b1x ax + ...)
-        b2y, b2e, b2c = e2[_AY] * i2, e2[_EPS] * i2, e2[_C] * i2
+        sums = (
+            0.25 * mu * sx_f, mu * sx_x, mu * sx_y,
+            0.25 * mu * sy_f, mu * sy_x, mu * sy_y,
+            0.25 * mu * tz_f, mu * tz_x, mu * tz_y,
+        )  # fmt: skip
+        r0, r1, r2 = _friction_rows(px, py, lz, fz, mx, my, sums)
+        # leaving a 3x3 system in (ax, ay, eps) once the wheel rows are substituted
+        b1x, b1e, b1c, b2y, b2e, b2c = _wheel_elimination(e1, e2)
         rows = [
             (
                 r[0] - r[3] * b1x,
@@ -637,15 +631,16 @@ class PlanarRig:
             self._gauge_foot = foot
         return 1.0 / h, d
 
-    def _surely_holds(self, y: Vec) -> bool:
+    def _surely_holds(
+        self, wrench: tuple[float, float, float], n: tuple[float, float, float, float]
+    ) -> bool:
         """A cheap certificate that the body at rest stays at rest, far from the cone's edge.
 
         The weighted least-norm friction distribution (``f_j = mu*N_j*B_j^T lambda``, one 3x3
         solve) carries the load; if every foot needs under 98 % of its cone, gamma is at most
         that, so the exact gauge (Weiszfeld's iteration) is only needed near the edge.
         """
-        (wx, wy, wz), n = self._stick_load(y)
-        self._check_lift(n)
+        wx, wy, wz = wrench
         mu = self._mu
         g00 = g22 = g02 = g12 = 0.0
         for (fx, fy), nj in zip(self._feet, n, strict=True):
@@ -721,17 +716,11 @@ class PlanarRig:
         """
         w = y[IW]
         px, py, lz, fz, mx, my, e1, e2 = self._affine(y, w)
-        sx_f, sx_x, sx_y, sy_f, sy_x, sy_y, tz_f, tz_x, tz_y = self._pivot_sums[j][
-            0 if sense > 0.0 else 1
-        ]
-        r0 = [a + sx_f * f + sx_x * b + sx_y * d for a, f, b, d in zip(px, fz, my, mx, strict=True)]
-        r1 = [a + sy_f * f + sy_x * b + sy_y * d for a, f, b, d in zip(py, fz, my, mx, strict=True)]
-        r2 = [a + tz_f * f + tz_x * b + tz_y * d for a, f, b, d in zip(lz, fz, my, mx, strict=True)]
+        sums = self._pivot_sums[j][0 if sense > 0.0 else 1]
+        r0, r1, r2 = _friction_rows(px, py, lz, fz, mx, my, sums)
         jx, jy = self._feet[j]
         rr = [c2 - jx * c1 + jy * c0 for c0, c1, c2 in zip(r0, r1, r2, strict=True)]
-        i1, i2 = 1.0 / e1[_P1], 1.0 / e2[_P2]
-        b1x, b1e, b1c = e1[_AX] * i1, e1[_EPS] * i1, e1[_C] * i1
-        b2y, b2e, b2c = e2[_AY] * i2, e2[_EPS] * i2, e2[_C] * i2
+        b1x, b1e, b1c, b2y, b2e, b2c = _wheel_elimination(e1, e2)
         w2 = w * w
         # every unknown as (coefficient of eps, constant)
         ax_k, ax_c = jy, w2 * jx
@@ -753,17 +742,22 @@ class PlanarRig:
 
     def _pivot_margin(self, y: Vec, j: int, sense: float) -> float:
         """``mu*N_j - |f_j|``: >= 0 while foot j's friction can hold it (in C when built)."""
-        nat = self._native
-        if nat is not None and j == self._pivot and sense == self._pivot_sense:
-            nat.sync(self)
-            out = nat.contact(y)
-            if out is None:
-                raise ModelError("planar model: singular equations of motion (pivot)")
+        if self._native is not None and j == self._pivot and sense == self._pivot_sense:
+            out = self._native_contact(y)
             self._last_normals = (out[0], out[1], out[2], out[3])
             return self._mu * out[j] - math.hypot(out[4], out[5])
         _dy, fx, fy, n = self._pivot_solve(y, j, sense)
         self._last_normals = n
         return self._mu * n[j] - math.hypot(fx, fy)
+
+    def _native_contact(self, y: Vec) -> list[float]:
+        """The C model's contact values at ``y`` in the current mode (see NativeStep.contact)."""
+        assert self._native is not None
+        self._native.sync(self)
+        out = self._native.contact(y)
+        if out is None:
+            raise ModelError("planar model: singular equations of motion")
+        return out
 
     def _pivot_rhs(self, y: Vec) -> Vec:
         return self._pivot_solve(y, self._pivot, self._pivot_sense)[0]
@@ -1018,11 +1012,9 @@ class PlanarRig:
             self._accept(y5, h, k7)
             self._needs_resolve = True
             return
-        if self._surely_holds(y5):
-            self._accept(y5, h, k7)
-            return
-        sig_end, _d = self._stick_sigma(y5)
-        if sig_end >= 0.0:
+        wr, n = self._stick_load(y5)
+        self._check_lift(n)
+        if self._surely_holds(wr, n) or self.gauge(wr, n)[0] <= 1.0:
             self._accept(y5, h, k7)
             return
         hs = self._locate(y, k1, h, self._sig_of)
@@ -1226,26 +1218,11 @@ class PlanarRig:
         lo, hi = 0.0, h
         glo = max(float(g(y)), 1e-300)
         ghi = float(g(self._step(y, h, k1)[0]))
-        a, ga, b, gb = lo, glo, hi, min(ghi, float(g(self._dense(y, h))))
+        gb = min(ghi, float(g(self._dense(y, h))))
         if gb <= 0.0:
-            side = 0
-            for _ in range(60):
-                c = b - gb * (b - a) / (gb - ga)
-                if not a < c < b:
-                    c = 0.5 * (a + b)
-                gc = float(g(self._dense(y, c)))
-                if gc <= 0.0:
-                    b, gb = c, gc
-                    if side == -1:
-                        ga *= 0.5
-                    side = -1
-                else:
-                    a, ga = c, gc
-                    if side == 1:
-                        gb *= 0.5
-                    side = 1
-                if b - a <= 1e-9 * h:
-                    break
+            _a, _ga, b, _gb = _illinois(
+                lambda tau: float(g(self._dense(y, tau))), 0.0, glo, h, gb, 1e-9 * h, 60
+            )
             d = 1e-6 * h
             for edge in (max(lo, b - d), min(hi, b + d)):
                 if lo < edge < hi:
@@ -1255,29 +1232,78 @@ class PlanarRig:
                     else:
                         hi, ghi = edge, ge
                         break
-        side = 0
         tol = 8.0 * 2.220446049250313e-16 * max(1.0, abs(self._t) + h)
-        for _ in range(100):
-            if hi - lo <= tol:
-                break
-            mid = (lo * ghi - hi * glo) / (ghi - glo)
-            if not lo < mid < hi:
-                mid = 0.5 * (lo + hi)
-            gm = float(g(self._step(y, mid, k1)[0]))
-            if gm > 0.0:
-                lo, glo = mid, gm
-                if side == 1:
-                    ghi *= 0.5
-                side = 1
-            else:
-                hi, ghi = mid, gm
-                if side == -1:
-                    glo *= 0.5
-                side = -1
+        _lo, _glo, hi, _ghi = _illinois(
+            lambda hh: float(g(self._step(y, hh, k1)[0])), lo, glo, hi, ghi, tol, 100
+        )
         return hi
 
 
 _REST = (0.0, 0.0, 0.0)  # a body twist at rest, for slice assignment
+
+
+def _friction_rows(
+    px: Row, py: Row, lz: Row, fz: Row, mx: Row, my: Row, sums: tuple[float, ...]
+) -> tuple[Row, Row, Row]:
+    """Px, Py, Lz with the sliding feet's friction ``-mu*N_i*s_i`` moved to the left side.
+
+    N_i = Fz/4 + x_i*My/Lx**2 + y_i*Mx/Ly**2 is linear in q, so each row gains three multiples
+    of the Fz, My, Mx rows; ``sums`` are those nine weights (x, y, moment; each Fz, My, Mx).
+    """
+    sx_f, sx_x, sx_y, sy_f, sy_x, sy_y, tz_f, tz_x, tz_y = sums
+    z = zip(fz, my, mx, strict=True)
+    r0 = [a + sx_f * f + sx_x * b + sx_y * d for a, (f, b, d) in zip(px, z, strict=True)]
+    z = zip(fz, my, mx, strict=True)
+    r1 = [a + sy_f * f + sy_x * b + sy_y * d for a, (f, b, d) in zip(py, z, strict=True)]
+    z = zip(fz, my, mx, strict=True)
+    r2 = [a + tz_f * f + tz_x * b + tz_y * d for a, (f, b, d) in zip(lz, z, strict=True)]
+    return r0, r1, r2
+
+
+def _wheel_elimination(e1: Row, e2: Row) -> tuple[float, float, float, float, float, float]:
+    """``(b1x, b1e, b1c, b2y, b2e, b2c)`` with ``phi1'' = -(b1x*ax + b1e*eps + b1c)`` and
+    ``phi2'' = -(b2y*ay + b2e*eps + b2c)``.
+
+    The block structure: wheel 1's row has no ay, phi2'' terms and wheel 2's no ax, phi1'', so
+    each is solved for its wheel's acceleration (coefficient m_k a_k**2 > 0).
+    """
+    i1, i2 = 1.0 / e1[_P1], 1.0 / e2[_P2]
+    return (
+        e1[_AX] * i1, e1[_EPS] * i1, e1[_C] * i1,
+        e2[_AY] * i2, e2[_EPS] * i2, e2[_C] * i2,
+    )  # fmt: skip
+
+
+def _illinois(
+    f: Callable[[float], float],
+    lo: float,
+    flo: float,
+    hi: float,
+    fhi: float,
+    width: float,
+    iterations: int,
+) -> tuple[float, float, float, float]:
+    """Illinois regula falsi on ``[lo, hi]`` with ``f(lo) > 0 >= f(hi)``, until the bracket is
+    at most ``width`` wide: the final ``(lo, f(lo), hi, f(hi))``."""
+    side = 0
+    for _ in range(iterations):
+        if hi - lo <= width:
+            break
+        mid = (lo * fhi - hi * flo) / (fhi - flo)
+        if not lo < mid < hi:
+            mid = 0.5 * (lo + hi)
+        fm = f(mid)
+        if fm > 0.0:
+            lo, flo = mid, fm
+            if side == 1:
+                fhi *= 0.5
+            side = 1
+        else:
+            hi, fhi = mid, fm
+            if side == -1:
+                flo *= 0.5
+            side = -1
+    return lo, flo, hi, fhi
 
 
 def _solve3(
