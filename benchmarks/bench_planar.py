@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import time
 
+from eccbridge.studies.sweep import paper_grid, run_grid
 from sim_backend.model.planar import PlanarRig
 from sim_backend.model.planar_params import PlanarParams
-from sim_backend.sweep import paper_grid, run_grid
 
 SIM_S = 20.0
 

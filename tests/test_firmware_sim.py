@@ -21,8 +21,8 @@ from click.testing import CliRunner
 import sim_backend.transports  # noqa: F401  (registers sim://)
 from eccbridge import protocol as p
 from eccbridge.cli import main
-from eccbridge.errors import DeviceRefusedError
 from eccbridge.rig import Rig
+from eccbridge.rig.errors import DeviceRefusedError
 from sim_backend.device import firmware as fw
 
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))

@@ -6,8 +6,9 @@ import re
 
 import pytest
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
 from sim_backend.model import equations as eq
+from sim_backend.model.errors import ModelError
 from sim_backend.model.line import LineRig, RigState
 from sim_backend.model.params import Params
 from sim_backend.model.prescribed import ConstantSpeed, PrescribedRig

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
+from sim_backend.model.errors import ModelError
 from sim_backend.model.line import LineRig
 from sim_backend.model.params import Params
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState

@@ -8,7 +8,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from eccbridge.cli import main
-from sim_backend.sweep import grid, run_grid
+from eccbridge.studies.sweep import grid, run_grid
 
 
 def test_tiny_grid_table_and_picture(tmp_path: Path) -> None:

@@ -10,14 +10,14 @@ import serial
 
 import sim_backend.transports  # noqa: F401  (registers sim://)
 from eccbridge import protocol as p
-from eccbridge.errors import (
+from eccbridge.errors import UsageError
+from eccbridge.rig import Rig, Sample, TimeUnwrapper, open_port
+from eccbridge.rig.errors import (
     DeviceRefusedError,
     ProtocolMismatchError,
     RigConnectionError,
     RigTimeoutError,
-    UsageError,
 )
-from eccbridge.rig import Rig, Sample, TimeUnwrapper, open_port
 
 LOCKSTEP = "sim://?lockstep=1"
 

@@ -26,7 +26,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar, NamedTuple
 
-from eccbridge.errors import ModelError
+from sim_backend.model.errors import ModelError
 from sim_backend.model.line import LineRig, Mode, RigState
 from sim_backend.model.params import Params
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState

@@ -30,7 +30,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
+from sim_backend.model.errors import ModelError
 
 from .dopri import (
     A21,

@@ -26,7 +26,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
+from sim_backend.model.errors import ModelError
 
 from .dopri import (
     A31,

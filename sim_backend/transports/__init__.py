@@ -1,9 +1,10 @@
 """Ways to reach the virtual device: the ``sim://`` pyserial URL, a pseudo-terminal, TCP.
 
 Importing this package registers it with pyserial (``serial.protocol_handler_packages``), so that
-``serial.serial_for_url("sim://?mu=0.3")`` finds :mod:`.protocol_sim`. The host calls
-:func:`register` lazily when it meets a ``sim://`` URL, which keeps ``sim_backend`` out of the
-host's imports otherwise.
+``serial.serial_for_url("sim://?mu=0.3")`` finds :mod:`.protocol_sim`. The host never names this
+package: it loads it through the ``eccbridge.port_handlers`` entry point declared in
+``pyproject.toml`` when it meets a ``sim://`` URL, so ``sim_backend`` stays out of the host's
+imports otherwise.
 """
 
 from __future__ import annotations

@@ -40,6 +40,23 @@ class SimUrlError(SerialException, UsageError):
     :class:`~eccbridge.errors.UsageError` (exit code 2) for the eccbridge CLI."""
 
 
+class _LinkClock:
+    """A simulated link's time, as a port's ``device_clock``."""
+
+    def __init__(self, link: SimLink, lockstep: bool) -> None:
+        self._link = link
+        self._lockstep = lockstep
+
+    @property
+    def lockstep(self) -> bool:
+        """Whether device time passes only while the host reads."""
+        return self._lockstep
+
+    def now_s(self) -> float:
+        """Device time in seconds."""
+        return self._link.now_s
+
+
 class Serial(SerialBase):
     """A serial port whose other end is the virtual device."""
 
@@ -89,6 +106,17 @@ class Serial(SerialBase):
         if self._link is None:
             raise PortNotOpenError()
         return self._link
+
+    @property
+    def device_clock(self) -> _LinkClock | None:
+        """The device's clock (the host's ``DeviceClock`` protocol), None while the port is shut.
+
+        In lockstep it is the only clock that means anything to the device: the host measures its
+        timeouts on it and keeps reading while it waits.
+        """
+        if self._link is None:
+            return None
+        return _LinkClock(self._link, lockstep=self._driver is None)
 
     # ------------------------------------------------------------------ time
 

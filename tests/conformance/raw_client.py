@@ -13,26 +13,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any, Protocol, TypeVar
+from typing import Any, TypeVar
 
 from eccbridge import protocol as p
+from eccbridge.rig.ports import SerialPort
 
 M = TypeVar("M")
 
 
-class Port(Protocol):
-    """What the suite needs from a port."""
-
-    timeout: float | None
-
-    def read(self, size: int = 1) -> bytes: ...
-
-    def write(self, data: bytes, /) -> int | None: ...
-
-    @property
-    def in_waiting(self) -> int: ...
-
-    def close(self) -> None: ...
+Port = SerialPort
+"""What the suite needs from a port: what the rig client needs."""
 
 
 class ConformanceError(AssertionError):

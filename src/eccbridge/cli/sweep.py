@@ -79,7 +79,7 @@ def command(
     """Run the grid, write the table and the picture, print one summary line."""
     from dataclasses import replace
 
-    from sim_backend.sweep import grid, run_grid, write_outputs
+    from eccbridge.studies.sweep import grid, run_grid, write_outputs
 
     if max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")

@@ -10,6 +10,7 @@
         print(result.reached_m, result.loop.summary())
 """
 
+from eccbridge.control.errors import GotoError
 from eccbridge.control.goto import (
     MODEL_PLUS_X_DUTY_SIGN,
     GotoController,
@@ -29,7 +30,6 @@ from eccbridge.control.loop import (
     WheelCommand,
     truth_pose,
 )
-from eccbridge.errors import GotoError
 
 __all__ = [
     "MODEL_PLUS_X_DUTY_SIGN",

@@ -36,6 +36,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from eccbridge import protocol as p
+from eccbridge.control.errors import GotoError
 from eccbridge.control.loop import (
     STOPPED,
     ControlLoop,
@@ -46,7 +47,7 @@ from eccbridge.control.loop import (
     WheelCommand,
     truth_pose,
 )
-from eccbridge.errors import GotoError, UsageError
+from eccbridge.errors import UsageError
 from eccbridge.rig import Rig, Sample
 
 MODEL_PLUS_X_DUTY_SIGN = -1.0

@@ -13,12 +13,20 @@
     # the wheels are stopped on the way out, Ctrl-C included
 """
 
-from eccbridge.rig.client import (
+from eccbridge.rig.client import Rig, SampleQueue, describe_nack
+from eccbridge.rig.errors import (
+    DeviceRefusedError,
+    ProtocolMismatchError,
+    RigConnectionError,
+    RigTimeoutError,
+)
+from eccbridge.rig.ports import (
     DEFAULT_BAUD,
-    Rig,
-    SampleQueue,
+    PORT_HANDLER_GROUP,
+    ClockedPort,
+    DeviceClock,
     SerialPort,
-    describe_nack,
+    device_clock,
     is_url,
     open_port,
 )
@@ -26,14 +34,22 @@ from eccbridge.rig.samples import DeviceInfo, RigStats, Sample, TimeUnwrapper
 
 __all__ = [
     "DEFAULT_BAUD",
+    "PORT_HANDLER_GROUP",
+    "ClockedPort",
+    "DeviceClock",
     "DeviceInfo",
+    "DeviceRefusedError",
+    "ProtocolMismatchError",
     "Rig",
+    "RigConnectionError",
     "RigStats",
+    "RigTimeoutError",
     "Sample",
     "SampleQueue",
     "SerialPort",
     "TimeUnwrapper",
     "describe_nack",
+    "device_clock",
     "is_url",
     "open_port",
 ]

@@ -27,82 +27,33 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Protocol
 
 import serial
 
 from eccbridge import protocol as p
-from eccbridge.errors import (
+from eccbridge.errors import EccbridgeError, UsageError
+from eccbridge.rig.errors import (
     DeviceRefusedError,
-    EccbridgeError,
     ProtocolMismatchError,
     RigConnectionError,
     RigTimeoutError,
-    UsageError,
+)
+from eccbridge.rig.ports import (
+    DEFAULT_BAUD,
+    READ_TIMEOUT_S,
+    SerialPort,
+    device_clock,
+    is_url,
+    open_port,
 )
 from eccbridge.rig.samples import DeviceInfo, RigStats, Sample, TimeUnwrapper
 
-DEFAULT_BAUD = 115200
-READ_TIMEOUT_S = 0.02
-"""Longest a blocked read waits before the reader looks at its heartbeat schedule."""
 UNO_RESET_S = 1.7
 """An Uno's bootloader keeps the board silent this long after the port opens (spec §3)."""
 HELLO_INTERVAL_S = 0.25
 
-
-class SerialPort(Protocol):
-    """What the client needs from a pyserial port (a real one or a URL handler's)."""
-
-    timeout: float | None
-
-    def read(self, size: int = 1) -> bytes: ...
-
-    def write(self, data: bytes, /) -> int | None: ...
-
-    @property
-    def in_waiting(self) -> int: ...
-
-    def close(self) -> None: ...
-
-
 SampleListener = Callable[[Sample], None]
 EventListener = Callable[[p.Event], None]
-
-
-def is_url(port: str) -> bool:
-    """Whether ``port`` is a pyserial URL (``sim://``, ``socket://``, ``loop://``...)."""
-    return "://" in port
-
-
-def open_port(port: str, baud: int = DEFAULT_BAUD) -> SerialPort:
-    """Open a device path or a pyserial URL; failures become :class:`RigConnectionError`.
-
-    ``sim://`` URLs register the simulator's URL handler first (a lazy import, so the host never
-    loads ``sim_backend`` otherwise). A bad URL is a :class:`UsageError`.
-    """
-    try:
-        if is_url(port):
-            if port.lower().startswith("sim://"):
-                import sim_backend.transports  # noqa: F401  (registers sim:// with pyserial)
-            handle: SerialPort = serial.serial_for_url(port, baudrate=baud, timeout=READ_TIMEOUT_S)
-        else:
-            handle = serial.Serial(port, baud, timeout=READ_TIMEOUT_S)
-    except EccbridgeError:
-        raise
-    except ValueError as exc:
-        raise UsageError(f"bad port {port!r}: {exc}") from None
-    except (serial.SerialException, OSError) as exc:
-        raise RigConnectionError(f"cannot open {port}: {exc}") from None
-    return handle
-
-
-def _lockstep_clock(port: SerialPort) -> Callable[[], float] | None:
-    """Device time of a lockstep ``sim://`` port, else None (the wall clock applies)."""
-    options = getattr(port, "options", None)
-    if not getattr(options, "lockstep", False):
-        return None
-    link = port.link  # type: ignore[attr-defined]
-    return lambda: float(link.now_s)
 
 
 def describe_nack(nack: p.Nack) -> str:
@@ -392,11 +343,12 @@ class Rig:
     def _set_clock(self, port: SerialPort) -> None:
         """Use ``port``'s clock, continuing from the previous port's (a reopened lockstep port
         starts again at 0, and deadlines already set must keep their meaning)."""
-        lockstep = _lockstep_clock(port)
-        self._lockstep = lockstep is not None
-        if lockstep is None:
+        clock = device_clock(port)
+        self._lockstep = clock is not None and clock.lockstep
+        if clock is None or not clock.lockstep:
             self._clock: Callable[[], float] = time.monotonic
             return
+        lockstep = clock.now_s
         previous = getattr(self, "_clock", None)
         offset = previous() - lockstep() if previous is not None else 0.0
         self._clock = lambda: offset + lockstep()

@@ -20,11 +20,11 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from eccbridge.errors import ModelError, UsageError
+from eccbridge.errors import UsageError
 from eccbridge.plotting.svg import Series, line_plot, write_svg
-
-from .model.planar import PlanarRig
-from .model.planar_params import PlanarParams
+from sim_backend.model.errors import ModelError
+from sim_backend.model.planar import PlanarRig
+from sim_backend.model.planar_params import PlanarParams
 
 WHEELS = ("long", "trans")
 TAU = 2.0 * math.pi
