@@ -2,16 +2,34 @@
 
 The group loads each subcommand's module only when that command runs, so that ``eccbridge --help``
 stays fast and the host package never imports ``sim_backend`` unless a simulation command is used.
-Each subcommand lives in its own module here and exposes a click command named ``command``.
+Each subcommand lives in its own module here and exposes a click command named ``command``
+(a :class:`~eccbridge.cli.common.OneLineCommand`); register it with one line in
+:data:`SUBCOMMANDS`.
+
+The group itself: ``-h``/``--help``, ``-V``/``--version``, ``-v``/``-q`` (they add to the
+command's), ``--config FILE`` (defaults, :mod:`eccbridge.cli.config`); a usage error here (an
+unknown command or option) is one ``eccbridge: error:`` line and exit 2, as everywhere. Shell
+completion is click's: ``eval "$(_ECCBRIDGE_COMPLETE=bash_source eccbridge)"`` (README).
 """
 
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
+from typing import Any
 
 import click
 
 from eccbridge import __version__
+from eccbridge.cli import config, logs
+from eccbridge.cli.common import (
+    CONTEXT_SETTINGS,
+    VERBOSITY_META,
+    fail,
+    one_line_errors,
+    usage_message,
+)
+from eccbridge.errors import UsageError
 
 # command name -> (module under eccbridge.cli, one-line help shown by --help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -28,7 +46,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 class LazyGroup(click.Group):
-    """A click group whose subcommands are imported on first use."""
+    """A click group whose subcommands are imported on first use; usage errors in one line."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(SUBCOMMANDS)
@@ -46,8 +64,58 @@ class LazyGroup(click.Group):
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 
+    def make_context(
+        self,
+        info_name: str | None,
+        args: list[str],
+        parent: click.Context | None = None,
+        **extra: Any,
+    ) -> click.Context:
+        if not args:  # bare `eccbridge`: the help, a question answered (exit 0)
+            args = ["--help"]
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except click.UsageError as exc:
+            fail(usage_message(exc), UsageError.exit_code)
 
-@click.group(cls=LazyGroup)
-@click.version_option(__version__, prog_name="eccbridge")
-def main() -> None:
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
+        try:
+            return super().resolve_command(ctx, args)
+        except click.UsageError as exc:
+            fail(
+                f"{usage_message(exc)} (eccbridge --help lists the commands)", UsageError.exit_code
+            )
+
+    def all_commands(self, ctx: click.Context) -> dict[str, click.Command]:
+        """Every command by name (imports each module: for checking a config file)."""
+        found = {name: self.get_command(ctx, name) for name in SUBCOMMANDS}
+        return {name: command for name, command in found.items() if command is not None}
+
+
+@click.group(cls=LazyGroup, name="eccbridge", context_settings=CONTEXT_SETTINGS)
+@click.version_option(
+    __version__, "-V", "--version", prog_name="eccbridge", message="%(prog)s %(version)s"
+)
+@click.option(
+    "--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+    envvar=config.CONFIG_ENV, show_envvar=True, metavar="FILE.toml",
+    help="Defaults for the options (default ~/.config/eccbridge/config.toml; the command line and "
+    "the environment win over it).",
+)  # fmt: skip
+@click.option("-v", "--verbose", count=True, help="Show more (-v notes, -vv debug).")
+@click.option("-q", "--quiet", count=True, help="Show errors only, no warnings.")
+@click.pass_context
+@one_line_errors
+def main(ctx: click.Context, config_path: Path | None, verbose: int, quiet: int) -> None:
     """eccbridge: drive, record and simulate the two-eccentric vibration robot."""
+    ctx.meta[VERBOSITY_META] = verbose - quiet
+    logs.configure(verbose - quiet)
+    name = ctx.invoked_subcommand
+    group = ctx.command
+    assert isinstance(group, LazyGroup)
+    source, data = config.load(config_path)
+    if source is None or name is None:
+        return
+    ctx.default_map = {name: config.defaults_for(data, source, name, group.all_commands(ctx))}

@@ -1,28 +1,52 @@
-"""Helpers shared by the CLI commands: turning library errors into one line and an exit code."""
+"""What every command shares: one line per failure, ``-v``/``-q``, ``-h``.
+
+Every command is a :class:`OneLineCommand` (``@click.command(cls=OneLineCommand)``), which gives
+it, without a line in the command itself:
+
+- **one line per failure**: click's usage errors (an unknown option, text for a number) and the
+  library's errors (:class:`~eccbridge.errors.EccbridgeError`, with their exit codes) end in one
+  ``eccbridge: error: ...`` line on standard error, Ctrl-C in ``interrupted`` and exit 130, never a
+  traceback or click's three-line usage report;
+- ``-v``/``--verbose`` and ``-q``/``--quiet`` (counted, added to the group's), which set what the
+  library's log shows (:mod:`eccbridge.cli.logs`);
+- ``-h`` beside ``--help`` (the group's context settings, inherited).
+
+:func:`one_line_errors` does the same for a function body that is not a command's.
+"""
 
 from __future__ import annotations
 
 import functools
 import sys
 from collections.abc import Callable
-from typing import Any, ParamSpec, TypeVar
+from typing import Any, NoReturn, ParamSpec, TypeVar
 
 import click
 
+from eccbridge.cli import logs
 from eccbridge.errors import EXIT_INTERRUPTED, EccbridgeError, UsageError
 
 P = ParamSpec("P")
 R = TypeVar("R")
 
+CONTEXT_SETTINGS: dict[str, Any] = {"help_option_names": ["-h", "--help"]}
+VERBOSITY_META = "eccbridge.verbosity"
+"""The group's ``-v`` count minus its ``-q`` count, in the root context's ``meta``."""
 
-def fail(message: str, exit_code: int) -> None:
+
+def fail(message: str, exit_code: int) -> NoReturn:
     """Print ``eccbridge: error: <message>`` on stderr and exit with ``exit_code``."""
     click.echo(f"eccbridge: error: {message}", err=True)
     sys.exit(exit_code)
 
 
+def usage_message(exc: click.UsageError) -> str:
+    """click's message on one line (its hints on further lines are joined)."""
+    return " ".join(exc.format_message().split())
+
+
 def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
-    """Wrap a command body so that library errors and Ctrl-C end in one line, never a traceback."""
+    """Wrap a body so that library errors and Ctrl-C end in one line, never a traceback."""
 
     @functools.wraps(func)
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
@@ -30,19 +54,36 @@ def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
             return func(*args, **kwargs)
         except EccbridgeError as exc:
             fail(str(exc), exc.exit_code)
+        except click.UsageError as exc:
+            fail(usage_message(exc), UsageError.exit_code)
         except KeyboardInterrupt:
             fail("interrupted", EXIT_INTERRUPTED)
-        raise AssertionError("unreachable")
 
     return wrapper
 
 
-class OneLineCommand(click.Command):
-    """A click command whose option errors (text for a number...) are one line and exit 2.
+def verbosity_options() -> list[click.Parameter]:
+    """``-v``/``--verbose`` and ``-q``/``--quiet``, counted."""
+    return [
+        click.Option(["-v", "--verbose"], count=True,
+                     help="Show more of what happens (-v progress notes, -vv debug)."),
+        click.Option(["-q", "--quiet"], count=True, help="Show errors only, no warnings."),
+    ]  # fmt: skip
 
-    click's own report is three lines (usage, hint, error); every other failure of a command is
-    one ``eccbridge: error:`` line, so bad options are too.
-    """
+
+def group_verbosity(ctx: click.Context) -> int:
+    """The group's ``-v`` minus ``-q`` (0 outside the group, e.g. a command invoked alone)."""
+    value = ctx.find_root().meta.get(VERBOSITY_META, 0)
+    return int(value)
+
+
+class OneLineCommand(click.Command):
+    """A click command whose every failure is one line, with ``-v``/``-q`` (module docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("context_settings", {}).update(CONTEXT_SETTINGS)
+        super().__init__(*args, **kwargs)
+        self.params.extend(verbosity_options())
 
     def make_context(
         self,
@@ -54,5 +95,9 @@ class OneLineCommand(click.Command):
         try:
             return super().make_context(info_name, args, parent, **extra)
         except click.UsageError as exc:
-            fail(exc.format_message().replace("\n", " "), UsageError.exit_code)
-            raise AssertionError("unreachable") from None
+            fail(usage_message(exc), UsageError.exit_code)
+
+    def invoke(self, ctx: click.Context) -> Any:
+        verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)
+        logs.configure(group_verbosity(ctx) + verbosity)
+        return one_line_errors(super().invoke)(ctx)

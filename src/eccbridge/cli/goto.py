@@ -16,7 +16,7 @@ import click
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
 from eccbridge.control.goto import GotoController
 from eccbridge.errors import UsageError
@@ -52,7 +52,7 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
     f"and stop within a tolerance; needs a position source (the simulated rig's ground truth). "
     f"PORT: {PORT_HELP}",
 )
-@click.option("--port", required=True, help="The rig: device path or URL.")
+@port_option
 @click.option("--target", "target_m", type=float, required=True,
               help="Target displacement in metres (negative: towards -x).")  # fmt: skip
 @click.option("--tolerance", "tolerance_m", type=float, default=0.005, show_default=True,

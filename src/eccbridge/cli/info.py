@@ -5,14 +5,14 @@ from __future__ import annotations
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 
 
 @click.command(
     cls=OneLineCommand,
     help=f"Handshake with the rig on PORT and print its identity. PORT: {PORT_HELP}",
 )
-@click.argument("port")
+@port_option
 @baud_option
 @connect_options
 @one_line_errors

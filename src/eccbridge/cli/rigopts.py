@@ -1,24 +1,78 @@
-"""Options and helpers shared by the commands that talk to a rig (info, stop, run, goto)."""
+"""Options shared by the commands that talk to a rig (info, stop, run, goto, and those to come).
+
+A rig command takes the port, the line and the handshake settings with these decorators, so that
+every command spells them the same way::
+
+    @click.command(cls=OneLineCommand, help=f"... PORT: {PORT_HELP}")
+    @port_option          # PORT or --port PORT -> the function's `port: str`
+    @baud_option          # --baud (ECCBRIDGE_BAUD) -> `baud: int`
+    @connect_options      # --connect-timeout, --reset-wait -> `connect_timeout_s`, `reset_wait_s`
+    def command(port: str, baud: int, connect_timeout_s: float, reset_wait_s: float | None):
+        with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
+            ...
+
+The port: ``eccbridge info sim://`` and ``eccbridge info --port sim://`` are the same; both at
+once must agree; neither is a usage error (exit 2). The config file's ``port`` key is the
+``--port`` default (:mod:`eccbridge.cli.config`). :func:`resolve_port` is the one place that
+decides, and the place for what the port discovery adds (``ECCBRIDGE_PORT`` as the option's
+``envvar``, ``--port auto``).
+"""
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 import click
+from click.core import ParameterSource
 
+from eccbridge.errors import UsageError
 from eccbridge.rig import DEFAULT_BAUD, Rig
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 PORT_HELP = "Device path (/dev/ttyACM0) or pyserial URL (sim://?mu=0.3, socket://HOST:PORT)."
+BAUD_ENV = "ECCBRIDGE_BAUD"
+
+
+def resolve_port(positional: str | None, option: str | None, option_source: Any) -> str:
+    """The port from ``PORT`` and ``--port`` (whose value may come from the config file)."""
+    if (
+        positional is not None
+        and option is not None
+        and positional != option
+        and option_source is ParameterSource.COMMANDLINE
+    ):
+        raise UsageError(f"the port twice, {positional!r} and --port {option!r}: give it once")
+    port = positional if positional is not None else option
+    if port is None or not port.strip():
+        raise UsageError(f"no port given: eccbridge ... PORT or --port PORT ({PORT_HELP})")
+    return port
+
+
+def port_option(func: F) -> F:
+    """``[PORT]`` and ``--port PORT``, handed to the command as one ``port`` argument."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, port_argument: str | None, port_option: str | None, **kw: Any) -> Any:
+        ctx = click.get_current_context()
+        port = resolve_port(port_argument, port_option, ctx.get_parameter_source("port_option"))
+        return func(*args, port=port, **kw)
+
+    wrapper = click.argument("port_argument", metavar="[PORT]", required=False)(wrapper)
+    wrapper = click.option(
+        "--port", "port_option", metavar="PORT", default=None,
+        help="The rig, instead of the PORT argument: device path or URL.",
+    )(wrapper)  # fmt: skip
+    return wrapper  # type: ignore[return-value]
 
 
 def baud_option(func: F) -> F:
-    """``--baud``: the line rate of a real port (URLs set their own)."""
+    """``--baud``: the line rate of a real port (URLs set their own); ``ECCBRIDGE_BAUD``."""
     return click.option(
         "--baud", type=click.IntRange(1, 4_000_000), default=DEFAULT_BAUD, show_default=True,
-        help="Baud rate of a device path.",
+        envvar=BAUD_ENV, show_envvar=True, help="Baud rate of a device path.",
     )(func)  # fmt: skip
 
 

@@ -20,7 +20,7 @@ from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.recording import CsvWriter
 from eccbridge.rig import Rig, Sample
 
@@ -91,7 +91,7 @@ class RunSummary:
 
 
 @click.command(cls=OneLineCommand, help=f"Run a wheel-speed profile on the rig. PORT: {PORT_HELP}")
-@click.option("--port", required=True, help="The rig: device path or URL.")
+@port_option
 @click.option(
     "--profile",
     "profile_spec",

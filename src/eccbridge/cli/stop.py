@@ -5,11 +5,11 @@ from __future__ import annotations
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 
 
 @click.command(cls=OneLineCommand, help=f"Stop both wheels of the rig on PORT. PORT: {PORT_HELP}")
-@click.argument("port")
+@port_option
 @baud_option
 @connect_options
 @click.option("--estop", is_flag=True, help="Latch the emergency stop too (clear with a new run).")
