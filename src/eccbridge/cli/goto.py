@@ -15,6 +15,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
@@ -26,23 +27,43 @@ PROGRESS_EVERY_S = 0.5
 """Seconds of rig time between two progress lines."""
 
 
-def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
-    """The summary, one fact per line."""
-    loop = result.loop
-    out = [
-        f"target: {result.target_m:+.4f} m",
-        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, ground truth)",
-        f"error: {result.error_m * 1e3:+.1f} mm",
-        f"time: {result.time_s:.2f} s, {result.approaches} approach(es)"
-        + (", sense of rotation flipped after the first motion" if result.sign_flipped else ""),
-        f"revolutions: w0 {result.revolutions:+.2f}",
-        f"ticks: {loop.ticks} at {1.0 / loop.period_s:g} Hz, {loop.missed} missed, "
+def summary(result: GotoResult, csv: CsvWriter | None) -> Report:
+    """The summary: one fact per line, or one JSON document (``--json``)."""
+    r, loop = result, result.loop
+    flipped = ", sense of rotation flipped after the first motion" if r.sign_flipped else ""
+    out = Report("goto")
+    out.add("target_m", r.target_m, f"target: {r.target_m:+.4f} m")
+    out.add(
+        "reached_m",
+        r.reached_m,
+        f"reached: {r.reached_m:+.4f} m (from x = {r.start_x_m:+.4f} m, ground truth)",
+    )
+    out.add("start_x_m", r.start_x_m)
+    out.add("error_m", r.error_m, f"error: {r.error_m * 1e3:+.1f} mm")
+    out.add("time_s", r.time_s, f"time: {r.time_s:.2f} s, {r.approaches} approach(es){flipped}")
+    out.add("approaches", r.approaches)
+    out.add("sign_flipped", r.sign_flipped)
+    out.add("revolutions", {"w0": r.revolutions}, f"revolutions: w0 {r.revolutions:+.2f}")
+    rate_hz = 1.0 / loop.period_s
+    out.add(
+        "loop",
+        {
+            "ticks": loop.ticks,
+            "rate_hz": rate_hz,
+            "missed": loop.missed,
+            "commands_sent": loop.commands_sent,
+        },
+        f"ticks: {loop.ticks} at {rate_hz:g} Hz, {loop.missed} missed, "
         f"{loop.commands_sent} commands sent",
-        f"jitter: mean {loop.jitter_mean_s * 1e3:.2f} ms, rms {loop.jitter_rms_s * 1e3:.2f} ms, "
-        f"max {loop.jitter_max_s * 1e3:.2f} ms",
-    ]
+    )
+    jitter = (loop.jitter_mean_s, loop.jitter_rms_s, loop.jitter_max_s)
+    out.add(
+        "jitter_s",
+        dict(zip(("mean", "rms", "max"), jitter, strict=True)),
+        "jitter: mean {:.2f} ms, rms {:.2f} ms, max {:.2f} ms".format(*(j * 1e3 for j in jitter)),
+    )
     if csv is not None:
-        out.append(f"csv: {csv.path} ({csv.rows} rows)")
+        out.add("csv", {"path": csv.path, "rows": csv.rows}, f"csv: {csv.path} ({csv.rows} rows)")
     return out
 
 
@@ -53,6 +74,7 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
     f"PORT: {PORT_HELP}",
 )
 @port_option
+@json_option
 @click.option("--target", "target_m", type=float, required=True,
               help="Target displacement in metres (negative: towards -x).")  # fmt: skip
 @click.option("--tolerance", "tolerance_m", type=float, default=0.005, show_default=True,
@@ -142,5 +164,4 @@ def command(
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
-    for line in summary_lines(result, csv):
-        click.echo(line)
+    summary(result, csv).emit()

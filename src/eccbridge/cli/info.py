@@ -5,7 +5,15 @@ from __future__ import annotations
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
+from eccbridge.cli.output import json_option
+from eccbridge.cli.rigopts import (
+    PORT_HELP,
+    baud_option,
+    connect_options,
+    device_report,
+    open_rig,
+    port_option,
+)
 
 
 @click.command(
@@ -13,6 +21,7 @@ from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_
     help=f"Handshake with the rig on PORT and print its identity. PORT: {PORT_HELP}",
 )
 @port_option
+@json_option
 @baud_option
 @connect_options
 @one_line_errors
@@ -20,5 +29,4 @@ def command(port: str, baud: int, connect_timeout_s: float, reset_wait_s: float 
     """Print ``key: value`` lines of the HELLO_REPLY; the wheels are left as they were."""
     with open_rig(port, baud, connect_timeout_s, reset_wait_s, stop_on_open=False) as rig:
         assert rig.info is not None
-        for line in rig.info.lines():
-            click.echo(line)
+        device_report(rig.info).emit()

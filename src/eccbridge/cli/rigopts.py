@@ -27,8 +27,10 @@ from typing import Any, TypeVar
 import click
 from click.core import ParameterSource
 
+from eccbridge import protocol as p
+from eccbridge.cli.output import Report
 from eccbridge.errors import UsageError
-from eccbridge.rig import DEFAULT_BAUD, Rig
+from eccbridge.rig import DEFAULT_BAUD, DeviceInfo, Rig
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -100,3 +102,28 @@ def open_rig(
     return Rig.open(
         port, baud, connect_timeout_s=connect_timeout_s, reset_wait_s=reset_wait_s, **kwargs
     )
+
+
+def device_report(info: DeviceInfo) -> Report:
+    """The handshake's facts: ``key: value`` lines (as ``eccbridge info``), or typed JSON."""
+    r = info.reply
+    out = Report("info")
+    values = {
+        "port": info.port,
+        "board": info.board_name,
+        "firmware": info.firmware,
+        "protocol": r.protocol_version,
+        "schema_hash": f"0x{r.schema_hash:08X}",
+        "wheels": r.n_wheels,
+        "counts_per_rev": r.counts_per_rev,
+        "control_rate_hz": r.control_rate_hz,
+        "max_telemetry_hz": r.max_telemetry_hz,
+        "max_profile_points": r.max_profile_points,
+        "watchdog_ms": r.watchdog_ms,
+        "baud": r.baud,
+        "capabilities": [str(c.name).lower() for c in p.Capability if r.capabilities & c],
+    }
+    for key, value in values.items():
+        out.add(key, value)
+    out.lines = info.lines()
+    return out

@@ -19,6 +19,7 @@ from click._termui_impl import ProgressBar
 from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.recording import CsvWriter
@@ -47,51 +48,65 @@ class RunSummary:
             self.last_truth = sample.truth
         self.rows += 1
 
-    def lines(self, rig: Rig, profile: profiles.Profile, csv: CsvWriter | None) -> list[str]:
-        """The summary, one fact per line."""
-        out = [f"profile: {profile.name} ({profile.inline()})"]
+    def report(self, rig: Rig, profile: profiles.Profile, csv: CsvWriter | None) -> Report:
+        """The summary: one fact per line, or one JSON document (``--json``)."""
+        out = Report("run")
+        out.add("profile", {"name": profile.name, "inline": profile.inline()},
+                f"profile: {profile.name} ({profile.inline()})")  # fmt: skip
         assert rig.info is not None
         cpr = rig.info.counts_per_rev
         if self.first is not None and self.last is not None:
             span = self.last.t_s - self.first.t_s
             a, b = self.first.telemetry, self.last.telemetry
             revs = ((b.enc0 - a.enc0) / cpr, (b.enc1 - a.enc1) / cpr)
-            out.append(f"duration: {span:.2f} s of device time")
-            out.append(f"revolutions: w0 {revs[0]:+.2f}, w1 {revs[1]:+.2f}")
+            out.add("duration_s", span, f"duration: {span:.2f} s of device time")
+            out.add("revolutions", {"w0": revs[0], "w1": revs[1]},
+                    f"revolutions: w0 {revs[0]:+.2f}, w1 {revs[1]:+.2f}")  # fmt: skip
             if span > 0:
                 w = [2 * math.pi * r / span for r in revs]
-                out.append(
+                out.add(
+                    "mean_wheel_speed_rad_s", {"w0": w[0], "w1": w[1]},
                     f"mean wheel speed: w0 {w[0]:+.2f} rad/s ({w[0] * RPM:+.0f} rpm), "
-                    f"w1 {w[1]:+.2f} rad/s ({w[1] * RPM:+.0f} rpm)"
-                )
+                    f"w1 {w[1]:+.2f} rad/s ({w[1] * RPM:+.0f} rpm)",
+                )  # fmt: skip
         else:
-            out.append("no telemetry received")
+            out.add("duration_s", None, "no telemetry received")
         if self.first_truth is not None and self.last_truth is not None:
             g0, g1 = self.first_truth, self.last_truth
-            out.append(
-                f"displacement: x {g1.x_m - g0.x_m:+.4f} m, y {g1.y_m - g0.y_m:+.4f} m, "
-                f"theta {math.degrees(g1.theta_rad - g0.theta_rad):+.2f} deg (ground truth)"
-            )
+            d = (g1.x_m - g0.x_m, g1.y_m - g0.y_m, math.degrees(g1.theta_rad - g0.theta_rad))
+            out.add(
+                "displacement", {"x_m": d[0], "y_m": d[1], "theta_deg": d[2]},
+                f"displacement: x {d[0]:+.4f} m, y {d[1]:+.4f} m, theta {d[2]:+.2f} deg "
+                "(ground truth)",
+            )  # fmt: skip
         else:
-            out.append("displacement: unknown (no pose source)")
+            out.add("displacement", None, "displacement: unknown (no pose source)")
         st = rig.stats
         causes = ", ".join(f"{k} {v}" for k, v in sorted(st.dropped.items()))
-        out.append(
+        out.add(
+            "frames", {"received": st.frames_ok, "telemetry": st.telemetry,
+                       "telemetry_lost": st.telemetry_lost},
             f"frames: {st.frames_ok} received, telemetry {st.telemetry}, "
-            f"telemetry lost {st.telemetry_lost}"
-        )
-        out.append(
+            f"telemetry lost {st.telemetry_lost}",
+        )  # fmt: skip
+        out.add(
+            "errors", {"bad_frames_dropped": st.dropped_total, "dropped": dict(st.dropped),
+                       "retransmits": st.retransmits, "host_timeouts": st.host_timeouts,
+                       "reconnects": st.reconnects},
             f"errors: {st.dropped_total} bad frames dropped ({causes}), "
             f"{st.retransmits} retransmits, {st.host_timeouts} host timeouts, "
-            f"{st.reconnects} reconnects"
-        )
+            f"{st.reconnects} reconnects",
+        )  # fmt: skip
         if csv is not None:
-            out.append(f"csv: {csv.path} ({csv.rows} rows)")
+            out.add(
+                "csv", {"path": csv.path, "rows": csv.rows}, f"csv: {csv.path} ({csv.rows} rows)"
+            )
         return out
 
 
 @click.command(cls=OneLineCommand, help=f"Run a wheel-speed profile on the rig. PORT: {PORT_HELP}")
 @port_option
+@json_option
 @click.option(
     "--profile",
     "profile_spec",
@@ -171,7 +186,9 @@ def command(
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
-        for line in summary.lines(rig, profile, csv):
-            click.echo(line)
+        report = summary.report(rig, profile, csv)
         if save_path is not None:
-            click.echo(f"recording: {save_path} (open it with: rerun {save_path})")
+            report.add(
+                "recording", save_path, f"recording: {save_path} (open it with: rerun {save_path})"
+            )
+        report.emit()

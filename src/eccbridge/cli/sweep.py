@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.errors import UsageError
 
 if TYPE_CHECKING:
@@ -65,6 +67,7 @@ def _floats(text: str, what: str) -> list[float]:
     help="Directory for sweep.csv, sweep.md and sweep.svg.",
 )
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@json_option
 @one_line_errors
 def command(
     mus: str,
@@ -107,6 +110,13 @@ def command(
             done[0] = n
 
         results = run_grid(cases, workers, on_progress)
-    csv_path, _md, svg_path = write_outputs(results, out_dir)
+    csv_path, md_path, svg_path = write_outputs(results, out_dir)
     bad = sum(r.status != "ok" for r in results)
-    click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)
+    report = Report("sweep")
+    report.add(
+        "runs", len(results), f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}"
+    )
+    report.add("not_finished", bad)
+    report.add("files", {"csv": csv_path, "markdown": md_path, "svg": svg_path})
+    report.add("results", [asdict(r) for r in results])
+    report.emit(err=True)
