@@ -7,18 +7,24 @@ Run from the repository root::
 ``eccbridge sim --baud 1000000`` serves the simulated rig on a pseudo-terminal in a subprocess
 (so the simulator's own CPU is not counted); this process opens it with the rig client and asks
 for telemetry, 1000 Hz (telemetry only, the drawing's dials from the encoder counts) and 500 Hz
-with ground truth (the cap at 1 Mbaud for both frames; forces, true angles, displacement). For
-each, in the same run and alternating (baseline, logged, baseline, logged) so that drift hits
-both alike: the host's CPU time (``time.process_time``, all threads, Rerun's own included) over
-wall time, once with nothing but a counting listener and once with the
-:class:`~eccbridge.recording.rerun_logger.RerunLogger` attached and a file sink. The difference
-is what logging adds, as a share of one core (goal: under 5 %). Bytes per second: the ``.rrd``
-size over the device time it covers.
+with ground truth (the cap at 1 Mbaud for both frames; forces, true angles, displacement). Each
+with a file sink (``--save``: batches every 0.5 s) and with a file sink and a live view
+(``--save --connect``: batches every 0.2 s, streamed to a headless ``rerun --serve-grpc`` in
+another process, which stands for the viewer). For each, in the same run and alternating
+(baseline, logged) three times so that drift hits both alike: the host's CPU time
+(``time.process_time``, all threads, Rerun's own included) over wall time, once with nothing
+but a counting listener and once with the :class:`~eccbridge.recording.rerun_logger.RerunLogger`
+attached. The difference of each pair is what logging adds, as a share of one core; the table
+gives the best and the median of the three (goal: the median under 5 %). Bytes per second: the
+``.rrd`` size over the device time it covers.
 """
 
 from __future__ import annotations
 
+import os
 import signal
+import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -29,6 +35,8 @@ from eccbridge.recording import rerun_logger as rl
 from eccbridge.rig import Rig, Sample
 
 SECONDS = float(sys.argv[1]) if len(sys.argv) > 1 else 5.0
+REPEATS = 3
+BIN = Path(sys.executable).parent
 
 
 class Counter:
@@ -46,14 +54,16 @@ class Counter:
         self.last = sample.t_s
 
 
-def measure(rig: Rig, rrd: Path | None) -> tuple[float, int, float, int]:
+def measure(rig: Rig, rrd: Path | None, connect: str | None) -> tuple[float, int, float, int]:
     """(CPU share, samples, device seconds, file bytes) of SECONDS s, logged to ``rrd`` or not."""
     counter = Counter()
     logger: rl.RerunLogger | None = None
     if rrd is not None:
-        rec = rl.open_stream(rrd, False, warn=print)
+        rec = rl.open_stream(rrd, False, connect=connect)
         assert rec is not None
-        logger = rl.RerunLogger(rec, counts_per_rev=rig.info.counts_per_rev if rig.info else 1920)
+        interval = rl.LIVE_INTERVAL_S if connect else rl.FILE_INTERVAL_S
+        cpr = rig.info.counts_per_rev if rig.info else 1920
+        logger = rl.RerunLogger(rec, counts_per_rev=cpr, interval_s=interval)
         rig.add_listener(logger)
     rig.add_listener(counter)
     c0, w0 = time.process_time(), time.perf_counter()
@@ -70,48 +80,67 @@ def measure(rig: Rig, rrd: Path | None) -> tuple[float, int, float, int]:
     return (c1 - c0) / (w1 - w0), counter.n, span, size
 
 
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
 def main() -> None:
     sim = subprocess.Popen(
-        [str(Path(sys.executable).with_name("eccbridge")), "sim", "--baud", "1000000"],
-        stdout=subprocess.PIPE,
-        text=True,
+        [str(BIN / "eccbridge"), "sim", "--baud", "1000000"], stdout=subprocess.PIPE, text=True
     )
+    port = free_port()
+    viewer = subprocess.Popen(
+        [str(BIN / "rerun"), "--serve-grpc", "--port", str(port), "--server-memory-limit", "200MB"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )  # fmt: skip
+    connect = f"127.0.0.1:{port}"
     assert sim.stdout is not None
     path = sim.stdout.readline().strip()
     rows = []
     try:
+        deadline = time.monotonic() + 30
+        while not rl._port_open(port) and time.monotonic() < deadline:
+            time.sleep(0.1)
         with tempfile.TemporaryDirectory() as tmp, Rig.open(path, 1_000_000) as rig:
             for rate, truth in ((1000, False), (500, True)):
-                granted = rig.set_telemetry(rate, ground_truth=truth)
-                rig.set_duty(d0=-1.0, d1=0.6)
-                time.sleep(0.5)
-                base: list[float] = []
-                logged: list[float] = []
-                got = (0, 0.0, 0)
-                for k in range(2):
-                    base.append(measure(rig, None)[0])
-                    share, n, span, size = measure(rig, Path(tmp) / f"b{rate}-{k}.rrd")
-                    logged.append(share)
-                    got = (n, span, size)
-                rig.stop()
-                b, g = sum(base) / len(base), sum(logged) / len(logged)
-                n, span, size = got
-                rows.append((granted, truth, n / span, b, g, size / span, size / n))
+                for live in (False, True):
+                    granted = rig.set_telemetry(rate, ground_truth=truth)
+                    rig.set_duty(d0=-1.0, d1=0.6)
+                    time.sleep(0.5)
+                    added: list[float] = []
+                    got = (0, 0.0, 0)
+                    for k in range(REPEATS):
+                        base = measure(rig, None, None)[0]
+                        rrd = Path(tmp) / f"b{rate}-{live}-{k}.rrd"
+                        share, n, span, size = measure(rig, rrd, connect if live else None)
+                        added.append(share - base)
+                        got = (n, span, size)
+                    rig.stop()
+                    n, span, size = got
+                    rows.append((granted, truth, live, n / span, added, size / span, size / n))
     finally:
         sim.send_signal(signal.SIGINT)
         sim.wait(10)
-    print(f"Rerun logger, {SECONDS:g} s per phase, 2 phases each, file sink")
+        os.killpg(viewer.pid, signal.SIGTERM)
+        viewer.wait(10)
+    print(f"Rerun logger, {SECONDS:g} s per phase, {REPEATS} pairs (baseline, logged) each")
     print(
-        f"{'telemetry':>10} {'truth':>5} {'samples/s':>9} {'cpu base':>9} {'cpu logged':>10} "
-        f"{'added':>7} {'bytes/s':>9} {'bytes/sample':>12}"
+        f"{'telemetry':>10} {'truth':>5} {'sinks':>11} {'samples/s':>9} {'added best':>10} "
+        f"{'median':>7} {'bytes/s':>9} {'bytes/sample':>12}"
     )
-    for granted, truth, sps, b, g, bps, bpsample in rows:
+    worst = 0.0
+    for granted, truth, live, sps, added, bps, bpsample in rows:
+        median = statistics.median(added)
+        worst = max(worst, median)
+        sinks = "file+viewer" if live else "file"
         print(
-            f"{granted:>7} Hz {truth!s:>5} {sps:>9.0f} {b * 100:>8.1f}% {g * 100:>9.1f}% "
-            f"{(g - b) * 100:>6.1f}% {bps:>9.0f} {bpsample:>12.1f}"
+            f"{granted:>7} Hz {truth!s:>5} {sinks:>11} {sps:>9.0f} {min(added) * 100:>9.1f}% "
+            f"{median * 100:>6.1f}% {bps:>9.0f} {bpsample:>12.1f}"
         )
-    worst = max(g - b for _, _, _, b, g, _, _ in rows)
-    print(f"goal: added under 5 % of one core: {'met' if worst < 0.05 else 'NOT met'}")
+    print(f"goal: median added under 5 % of one core: {'met' if worst < 0.05 else 'NOT met'}")
 
 
 if __name__ == "__main__":

@@ -306,7 +306,7 @@ def test_a_failing_recording_is_a_warning_not_the_commands_error(
 
 
 def test_the_hand_off_never_blocks_and_counts_what_it_drops(tmp_path: Path) -> None:
-    rec = rl.open_stream(tmp_path / "h.rrd", False, warn=pytest.fail)
+    rec = rl.open_stream(tmp_path / "h.rrd", False)
     assert rec is not None
     logger = rl.RerunLogger(rec, max_pending=3)
     logger.close()

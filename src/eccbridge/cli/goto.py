@@ -16,7 +16,12 @@ import click
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.output import Report, json_option
-from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    recording_options,
+    start_recording,
+    stop_recording,
+)
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
 from eccbridge.control.goto import GotoController
@@ -90,7 +95,7 @@ def summary(result: GotoResult, csv: CsvWriter | None) -> Report:
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write every telemetry row to this CSV file.")  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
-@rerun_options
+@recording_options
 @baud_option
 @connect_options
 @one_line_errors
@@ -104,8 +109,7 @@ def command(
     drive_min: float,
     csv_path: Path | None,
     no_progress: bool,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -144,12 +148,12 @@ def command(
                 file=sys.stderr,
             )
 
-        recording = None
+        recorders = None
         try:
             meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
                     "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
                     f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
-            recording = start_recording(rig, save_path, viewer, meta)
+            recorders = start_recording(rig, recording, meta)
             result = goto(
                 rig,
                 target_m,
@@ -161,7 +165,7 @@ def command(
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
-            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+            stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
     summary(result, csv).emit()

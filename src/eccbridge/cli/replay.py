@@ -4,12 +4,14 @@ Old runs were recorded as CSV only; replay gives them the same entities, drawing
 as a live recording (the same column code, :class:`~eccbridge.recording.rerun_logger.ColumnLogger`),
 so they can be looked at again. The kind of CSV is told by its header. What a CSV does not hold
 is not invented: no forces or true wheel angles for a run (the drawing's dials then come from
-the encoder counts, with ``--counts-per-rev``), no telemetry for a simulation.
+the encoder counts, with ``--counts-per-rev``), no telemetry for a simulation. ``--mcap`` writes
+the same signals as MCAP (a CSV has no wall clock: its times are device time).
 """
 
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -17,11 +19,16 @@ import numpy as np
 import numpy.typing as npt
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    close_recording,
+    open_recording,
+    recording_options,
+)
 from eccbridge.errors import UsageError
-from eccbridge.recording.csv_writer import BASE_COLUMNS, TRUTH_COLUMNS
+from eccbridge.recording.columns import BASE_COLUMNS, MODEL, TRUTH_COLUMNS
 
-SIMULATE_COLUMNS = ("t_s", "x_m", "v_m_s", "phi_rad", "omega_rad_s", "N_n", "F_n", "M_n_m", "mode")
+SIMULATE_COLUMNS = tuple(c.name for c in MODEL)
 """``eccbridge simulate``'s CSV header (kept equal to ``cli.simulate.CSV_COLUMNS`` by a test)."""
 INT_COLUMNS = frozenset({"seq", "enc0", "enc1", "flags", "mode0", "mode1"})
 BATCH_ROWS = 50_000
@@ -72,16 +79,17 @@ def _is_float(text: str) -> bool:
 @click.command(
     cls=OneLineCommand,
     help="Turn FILE.csv, written by run, goto or simulate, into a Rerun recording (--save, "
-    "default FILE.rrd next to it) or a live view (--viewer).",
+    "default FILE.rrd next to it when nothing else is asked), a live view (--viewer, --connect) "
+    "or an MCAP file (--mcap).",
 )
 @click.argument("csv_path", metavar="FILE.csv", type=click.Path(path_type=Path))
 @click.option(
     "--counts-per-rev", type=click.IntRange(1, 1_000_000), default=1920, show_default=True,
     help="Encoder counts per wheel revolution of the rig that wrote a run's CSV.",
 )  # fmt: skip
-@rerun_options
+@recording_options
 @one_line_errors
-def command(csv_path: Path, counts_per_rev: int, save_path: Path | None, viewer: bool) -> None:
+def command(csv_path: Path, counts_per_rev: int, recording: RecordingRequest) -> None:
     """Read the header (the kind), then the rows in batches, and log them as columns."""
     try:
         fh = csv_path.open(newline="", encoding="ascii")
@@ -96,16 +104,16 @@ def command(csv_path: Path, counts_per_rev: int, save_path: Path | None, viewer:
                 f"{csv_path} is not a CSV of eccbridge run or simulate: {exc}"
             ) from None
         kind = _kind(header, csv_path)
-        if save_path is None and not viewer:
-            save_path = csv_path.with_suffix(".rrd")
+        if not recording.any:
+            recording = replace(recording, save=csv_path.with_suffix(".rrd"))
         meta = {"command": "replay", "source": str(csv_path), "kind": f"CSV of {kind}"}
         if kind == "run":
             meta["counts_per_rev"] = str(counts_per_rev)
-        recording = open_recording(save_path, viewer, meta)
+        recorders = open_recording(recording, meta)
         rows_total = 0
         try:
-            if recording is not None:
-                recording.counts_per_rev = counts_per_rev
+            if recorders is not None:
+                recorders.counts_per_rev = counts_per_rev
             line = 2
             while True:
                 try:
@@ -117,17 +125,15 @@ def command(csv_path: Path, counts_per_rev: int, save_path: Path | None, viewer:
                 cols = _columns(header, rows, kind, csv_path, line)
                 line += len(rows)
                 rows_total += len(rows)
-                if recording is None:
+                if recorders is None:
                     continue
                 if kind == "run":
-                    recording.log_run(cols)
+                    recorders.log_run(cols)
                 else:
-                    recording.log_model(cols)
+                    recorders.log_model(cols)
         finally:
-            close_recording(recording)
+            close_recording(recorders)
     if rows_total == 0:
         raise UsageError(f"{csv_path} has a header but no rows")
-    where = " and ".join(
-        ([str(save_path)] if save_path is not None else []) + (["the viewer"] if viewer else [])
-    )
+    where = " and ".join(recording.outputs())
     click.echo(f"replayed {rows_total} rows of a {kind} CSV to {where}")

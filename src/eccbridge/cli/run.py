@@ -20,7 +20,12 @@ from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.output import Report, json_option
-from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    recording_options,
+    start_recording,
+    stop_recording,
+)
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.recording import CsvWriter
 from eccbridge.rig import Rig, Sample
@@ -124,7 +129,7 @@ class RunSummary:
               help="Telemetry rate asked for (the device may grant less).")  # fmt: skip
 @click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-@rerun_options
+@recording_options
 @baud_option
 @connect_options
 @one_line_errors
@@ -136,8 +141,7 @@ def command(
     rate_hz: int,
     reconnect: bool,
     no_progress: bool,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -151,12 +155,12 @@ def command(
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
             csv = CsvWriter(csv_path, truth=truth)
-        recording = None
+        recorders = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
                     "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
                     f"reconnect {reconnect}"}  # fmt: skip
-            recording = start_recording(rig, save_path, viewer, meta)
+            recorders = start_recording(rig, recording, meta)
             if csv is not None:
                 rig.add_listener(csv)
             rig.add_listener(summary)
@@ -183,12 +187,13 @@ def command(
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
-            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+            stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
         report = summary.report(rig, profile, csv)
-        if save_path is not None:
-            report.add(
-                "recording", save_path, f"recording: {save_path} (open it with: rerun {save_path})"
-            )
+        if recording.save is not None:
+            save = recording.save
+            report.add("recording", save, f"recording: {save} (open it with: rerun {save})")
+        if recording.mcap is not None:
+            report.add("mcap", recording.mcap, f"mcap: {recording.mcap}")
         report.emit()

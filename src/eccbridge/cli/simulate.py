@@ -18,7 +18,12 @@ from typing import Any, TextIO
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    close_recording,
+    open_recording,
+    recording_options,
+)
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -90,7 +95,7 @@ def _positive_finite(name: str, value: float) -> float:
     metavar="FILE",
     help="Write the trajectory as CSV to FILE ('-' for standard output).",
 )
-@rerun_options
+@recording_options
 @one_line_errors
 def command(
     duration_s: float,
@@ -100,8 +105,7 @@ def command(
     params_file: Path | None,
     rate_hz: float,
     csv_path: str | None,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
 ) -> None:
     """Integrate the paper's single-eccentric model (Table 3, from rest) and write x(t).
 
@@ -126,13 +130,13 @@ def command(
     meta = {"command": "simulate", "profile": f"duty {duty:g} for {duration_s:g} s",
             "parameters": ", ".join(f"{k} = {getattr(params, k)!r}" for k in params.__slots__),
             "rate": f"{rate_hz:g} Hz"}  # fmt: skip
-    recording = open_recording(save_path, viewer, meta)
+    recorders = open_recording(recording, meta)
     try:
         traj = simulate(params, duration_s, duty=duty, rate_hz=rate_hz)
-        if recording is not None:
-            recording.log_model(_columns(traj))
+        if recorders is not None:
+            recorders.log_model(_columns(traj))
     finally:
-        close_recording(recording)
+        close_recording(recorders)
 
     if csv_path is not None:
         if csv_path == "-":

@@ -1,5 +1,25 @@
-"""Listeners that record a run: the CSV writer (and, with its issue, the Rerun logger)."""
+"""Listeners and writers that record a run: CSV, arrays in Python, Rerun and MCAP.
 
-from eccbridge.recording.csv_writer import BASE_COLUMNS, TRUTH_COLUMNS, CsvWriter
+- :class:`CsvWriter`: one CSV row per telemetry sample (``--csv``);
+- :class:`TelemetryRecorder` / :class:`TelemetryTable`: the samples as numpy arrays or a pandas
+  DataFrame, in Python;
+- :mod:`eccbridge.recording.rerun_logger`: a Rerun recording or live view (``--save``,
+  ``--viewer``, ``--connect``); imports rerun, so it is not imported here;
+- :mod:`eccbridge.recording.mcap_writer`: the same signals as MCAP (``--mcap``, the ``mcap``
+  extra).
 
-__all__ = ["BASE_COLUMNS", "TRUTH_COLUMNS", "CsvWriter"]
+Every one names its quantities from :mod:`eccbridge.recording.columns`.
+"""
+
+from eccbridge.recording.columns import BASE_COLUMNS, TRUTH_COLUMNS, samples_to_columns
+from eccbridge.recording.csv_writer import CsvWriter
+from eccbridge.recording.telemetry import TelemetryRecorder, TelemetryTable
+
+__all__ = [
+    "BASE_COLUMNS",
+    "TRUTH_COLUMNS",
+    "CsvWriter",
+    "TelemetryRecorder",
+    "TelemetryTable",
+    "samples_to_columns",
+]

@@ -4,7 +4,9 @@ The file is line-buffered and flushed at least every ``flush_s`` seconds of wall
 0.1 s), so a crash or a pulled cable loses at most the rows of the last tenth of a second, and a
 ``tail -f`` sees the run live. Values are written from the decoded frames only (a frame that
 failed its CRC never reaches here), and non-finite floats are written as ``nan``, never as a
-corrupt number.
+corrupt number. A float is always written as one (``0.0``, ``100000.0``, ``1e-07``), so a reader
+that guesses types from the text (pandas) gives float columns even when every value is whole.
+Columns, types and units: :mod:`eccbridge.recording.columns` (docs/recording.md).
 """
 
 from __future__ import annotations
@@ -15,17 +17,16 @@ from pathlib import Path
 from typing import TextIO
 
 from eccbridge.errors import UsageError
+from eccbridge.recording.columns import BASE_COLUMNS, TRUTH_COLUMNS
 from eccbridge.rig.samples import Sample
-
-BASE_COLUMNS = (
-    "t_s", "seq", "enc0", "enc1", "w0_rad_s", "w1_rad_s", "sp0_rad_s", "sp1_rad_s",
-    "duty0", "duty1", "flags", "mode0", "mode1",
-)  # fmt: skip
-TRUTH_COLUMNS = ("x_m", "y_m", "theta_rad")
 
 
 def _f(x: float) -> str:
-    return f"{x:.6g}" if math.isfinite(x) else "nan"
+    """Six significant digits, always readable as a float (never ``0`` or ``100000``)."""
+    if not math.isfinite(x):
+        return "nan"
+    text = f"{x:.6g}"
+    return text if "." in text or "e" in text else text + ".0"
 
 
 class CsvWriter:

@@ -1,25 +1,42 @@
 """The Rerun listener: a run recorded as a Rerun recording (``.rrd`` file and/or live viewer).
 
+From Python (what the CLI's ``--save``/``--viewer``/``--connect`` do)::
+
+    from eccbridge.recording import rerun_logger as rl
+
+    rec = rl.open_stream(Path("run.rrd"), viewer=False, connect=None, recording_id="run-1")
+    with Rig.open("sim://") as rig, rl.RerunLogger(rec, counts_per_rev=1920) as logger:
+        logger.log_metadata({"command": "my script"})
+        rig.add_listener(logger)
+        rig.set_telemetry(500, ground_truth=True)
+        ...
+        rig.remove_listener(logger)
+    # leaving the with-block closed the stream: footer written, `rerun run.rrd` opens it
+
 Why it is built this way:
 
-- **Off the hot path.** The rig calls listeners on its reader thread, which also feeds the
-  device's watchdog; a slow listener delays reading. :meth:`RerunLogger.__call__` therefore only
-  appends the sample to a bounded deque (an atomic operation under the GIL, no lock). A worker
-  thread drains it every ``interval_s`` (0.1 s: 10 Hz) and sends each quantity as *columns*
-  (``send_columns``), which costs a small fraction of logging sample by sample (notes:
-  ~44 us a ``log`` call against ~0.4 us a sample in columns). If the worker falls behind, the
-  deque's bound (``max_pending``) drops samples, counted in :attr:`RerunLogger.dropped`, rather
-  than growing without limit or blocking the reader.
-- **Device time.** Everything goes on the ``"time"`` duration timeline from ``Sample.t_s``, the
-  device's unwrapped clock, so a recording lines up with the CSV of the same run row for row.
-- **A valid file on every way out.** :meth:`close` drains the deque, flushes and disconnects:
-  only ``disconnect`` writes the ``.rrd`` footer that ``rerun rrd verify`` checks. The CLI calls
-  it in ``finally`` blocks (normal end, Ctrl-C, lost port). The worker is a daemon thread and
-  ``close`` joins it with a bound, so a wedged sink can never keep the process alive.
-- **Viewer opt-in and fail-fast.** A live viewer is started (or an already running one reached)
-  by :func:`open_stream` with a bounded wait; without a display or a ``rerun`` executable it
-  raises :class:`ViewerUnavailable` at once, never the SDK's multi-second blocking connect or
-  its unbounded buffering (notes/rerun.md).
+- **Off the hot path** (:class:`~eccbridge.recording.worker.BatchWorker`): the listener only
+  appends the sample to a bounded deque; a worker thread sends what gathered every
+  ``interval_s``: 0.5 s to a file, 0.2 s when a viewer watches (its lag).
+- **Few calls, one per batch.** A batch of telemetry becomes *one* Arrow record batch holding
+  every series (one column per entity, ``rr.send_record_batch``); Rerun splits it into one
+  chunk per entity natively (:class:`RowBatch`). Sending each entity with ``send_columns``
+  costs a Python-side conversion per entity, strip and timeline, which at 10 batches a second
+  and 13 entities was most of the logger's CPU (issue 13, item 7); what is left costs about
+  1 ms a batch whatever its length, hence the longer batches for a file.
+- **Two timelines.** Everything is on the ``"time"`` duration timeline from ``Sample.t_s``, the
+  device's unwrapped clock (a recording lines up with the CSV of the same run row for row), and,
+  for a live run, on ``"wall_time"``: the host's clock when the sample arrived, to line a run up
+  with anything else recorded on this computer (a camera, another program's log). ``simulate``
+  and ``replay`` have no wall clock and log device time only.
+- **A valid file on every way out.** :meth:`RerunLogger.close` drains the deque, flushes and
+  disconnects: only ``disconnect`` writes the ``.rrd`` footer that ``rerun rrd verify`` checks.
+- **Viewer opt-in and fail-fast.** :func:`open_stream` reaches a viewer (``--connect URL``, or
+  ``--viewer``: the local one on port 9876, started if none runs) only after a bounded TCP probe
+  says something listens: the SDK's own connect blocks 5 s and then buffers without limit when
+  nothing does (notes/rerun.md). An unreachable viewer is a warning (``eccbridge.recording``
+  logger), never an error; a viewer that goes away mid-run severs its sink only (the file goes
+  on) and is a warning at the end.
 
 The same column code (:class:`ColumnLogger`) serves the live listener, ``eccbridge replay`` of
 a CSV and ``eccbridge simulate``, so the three produce the same entities and one blueprint.
@@ -27,8 +44,8 @@ a CSV and ``eccbridge simulate``, so the three produce the same entities and one
 
 from __future__ import annotations
 
-import collections
 import contextlib
+import logging
 import math
 import os
 import shutil
@@ -36,20 +53,25 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+import urllib.parse
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+import pyarrow as pa  # type: ignore[import-untyped]  # rerun's own dependency; no stubs
 import rerun as rr
 
 from eccbridge import protocol as p
 from eccbridge.errors import UsageError
 from eccbridge.recording import blueprint as bp
 from eccbridge.recording import rig_drawing as rd
-from eccbridge.rig.samples import DeviceInfo, Sample
+from eccbridge.recording.columns import WALL, samples_to_columns
+from eccbridge.recording.worker import BatchWorker
+from eccbridge.rig.samples import Sample
+
+log = logging.getLogger(__name__)
 
 FloatArray = npt.NDArray[np.float64]
 Columns = Mapping[str, npt.NDArray[np.generic]]
@@ -57,18 +79,28 @@ Columns = Mapping[str, npt.NDArray[np.generic]]
 
 APP_ID = "eccbridge"
 TIMELINE = "time"
+"""Device time (duration since the first telemetry frame): every recording has it."""
+WALL_TIMELINE = "wall_time"
+"""The host's clock when a live sample arrived (timestamp): live runs only."""
 VIEWER_PORT = 9876
 VIEWER_MEMORY_LIMIT = "1GiB"
 """The viewer's own default is 75 % of RAM (notes/rerun.md)."""
+PROBE_TIMEOUT_S = 2.0
+"""How long the TCP probe of a ``--connect`` viewer may take (a remote one may be slow)."""
 DEFAULT_COUNTS_PER_REV = 1920
 """The simulated rig's encoders; used for a CSV, which does not record it."""
 FLAG_NAMES = tuple(str(f.name).lower() for f in p.TelemetryFlag)
 FLAG_BITS = tuple(int(f) for f in p.TelemetryFlag)
-
-TRUTH_EXTRA = ("phi0_rad", "phi1_rad", "normal_n", "friction_x_n", "friction_y_n", "contact")
-"""Ground-truth fields a live sample carries beyond the CSV's ``x_m, y_m, theta_rad``."""
 CONTACT_NAME = "contact (0 stick, 1 slip, 2 pivot)"
 """The contact series' name: ``GROUND_TRUTH.contact``'s codes (the 1-D model has only 0 and 1)."""
+FILE_INTERVAL_S = 0.5
+"""Seconds between two batches sent to a file only: each batch costs a fixed ~1 ms, whatever its
+length, so fewer, longer batches are cheaper (at most this much more is lost to a SIGKILL)."""
+LIVE_INTERVAL_S = 0.2
+"""Seconds between two batches when a viewer watches: the live view's lag."""
+TRAIL_PERIOD_S = 0.5
+"""Device seconds between two updates of the trail (it is drawn under the case, which moves at
+a few cm/s: the lag does not show, and each update resends the whole trail)."""
 
 # Screen y points down in Rerun's 2D views; the drawing's geometry has y up.
 _FLIP = np.array([1.0, -1.0])
@@ -88,9 +120,9 @@ class ViewerUnavailable(Exception):
 # --------------------------------------------------------------------------- opening a stream
 
 
-def _port_open(port: int, timeout_s: float = 0.2) -> bool:
+def _port_open(port: int, timeout_s: float = 0.2, host: str = "127.0.0.1") -> bool:
     try:
-        with socket.create_connection(("127.0.0.1", port), timeout=timeout_s):
+        with socket.create_connection((host, port), timeout=timeout_s):
             return True
     except OSError:
         return False
@@ -147,19 +179,65 @@ def start_viewer(port: int | None = None, timeout_s: float = 8.0) -> str:
     raise ViewerUnavailable(f"the viewer did not listen on port {port} within {timeout_s:g} s")
 
 
+def viewer_url(text: str) -> str:
+    """The gRPC URL of ``--connect``: a URL as Rerun takes it, ``HOST:PORT`` or a ``PORT``.
+
+    ``rerun+http://HOST:PORT/proxy`` (or ``rerun+https://``, ``rerun://``) stays as it is; a bare
+    port is on this machine, as Rerun's own ``--connect`` reads one.
+    """
+    text = text.strip()
+    if text.isdigit():
+        text = f"127.0.0.1:{text}"
+    if "://" not in text:
+        text = f"rerun+http://{text}/proxy"
+    parts = urllib.parse.urlsplit(text)
+    if parts.scheme not in ("rerun", "rerun+http", "rerun+https") or parts.path != "/proxy":
+        raise UsageError(
+            f"--connect {text!r}: expected rerun+http://HOST:PORT/proxy (or rerun+https://, "
+            "rerun://), HOST:PORT or PORT"
+        )
+    try:
+        parts.port  # noqa: B018  # parses it: a port out of range raises
+    except ValueError as exc:
+        raise UsageError(f"--connect {text!r}: {exc}") from None
+    if not parts.hostname:
+        raise UsageError(f"--connect {text!r}: no host")
+    return text
+
+
+def probe_viewer(url: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
+    """Raise :class:`ViewerUnavailable` unless something listens at ``url``'s host and port.
+
+    The SDK's gRPC sink would block 5 s and then buffer without limit (notes/rerun.md); a TCP
+    connect with a bound tells first.
+    """
+    parts = urllib.parse.urlsplit(url)
+    port = parts.port or (80 if parts.scheme == "rerun+http" else 443)
+    host = parts.hostname or "127.0.0.1"
+    if not _port_open(port, timeout_s, host):
+        raise ViewerUnavailable(f"no viewer listens at {host}:{port}")
+
+
 def open_stream(
     save: Path | None,
     viewer: bool,
     *,
-    warn: Callable[[str], None],
+    connect: str | None = None,
     recording_id: str | None = None,
-    viewer_url: str | None = None,
+    name: str | None = None,
 ) -> rr.RecordingStream | None:
     """A recording stream with the asked sinks and the default blueprint, or None if none works.
 
-    A save path that cannot be written is a :class:`UsageError` (before the run starts). A
-    viewer that cannot be reached is a warning through ``warn``; ``--save`` still works.
+    ``save``: a file sink. ``connect``: stream to the viewer at that URL (:func:`viewer_url`),
+    which must already run. ``viewer`` (without ``connect``): the local viewer, started if none
+    runs. ``recording_id``: Rerun's recording id (runs with different ids are separate
+    recordings in one viewer, listed side by side; processes that share one write into the
+    same recording); default a fresh one. ``name``: the recording's name in the viewer.
+
+    A save path that cannot be written and a malformed ``connect`` are a :class:`UsageError`
+    (before the run starts). A viewer that cannot be reached is a warning; ``--save`` still works.
     """
+    target = viewer_url(connect) if connect is not None else None
     if save is not None:
         try:
             with save.open("wb"):
@@ -167,11 +245,17 @@ def open_stream(
         except OSError as exc:
             raise UsageError(f"cannot write {save}: {exc.strerror or exc}") from None
     url: str | None = None
-    if viewer:
+    if target is not None or viewer:
+        flag = "--connect" if target is not None else "--viewer"
         try:
-            url = viewer_url or start_viewer()
+            if target is not None:
+                probe_viewer(target)
+                url = target
+            else:
+                url = start_viewer()
         except ViewerUnavailable as exc:
-            warn(f"--viewer: {exc}; no live view" + ("" if save is None else f", saving {save}"))
+            also = "" if save is None else f", saving {save}"
+            log.warning("%s: %s; no live view%s", flag, exc, also)
     if save is None and url is None:
         return None
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
@@ -181,13 +265,23 @@ def open_stream(
     if save is not None:
         sinks.append(rr.FileSink(str(save)))
     rec.set_sinks(*sinks, default_blueprint=bp.default_blueprint())
+    if name:
+        rec.send_recording_name(name)
     return rec
 
 
 def close_stream(rec: rr.RecordingStream, timeout_s: float = 10.0) -> None:
-    """Flush (bounded, for a viewer that went away) and disconnect, which writes the footer."""
+    """Flush (bounded, for a viewer that went away) and disconnect, which writes the footer.
+
+    A viewer that went away mid-run fails the flush of its sink only: that is logged as a
+    warning here (the file, if any, is complete), not raised.
+    """
     try:
         rec.flush(timeout_sec=timeout_s)
+    except RuntimeError as exc:
+        if "grpc" not in str(exc).lower():
+            raise
+        log.warning("the live view lost part of the run: %s", exc)
     finally:
         rec.disconnect()
 
@@ -195,58 +289,92 @@ def close_stream(rec: rr.RecordingStream, timeout_s: float = 10.0) -> None:
 # --------------------------------------------------------------------------- columns
 
 
-def samples_to_columns(samples: Sequence[Sample]) -> dict[str, npt.NDArray[np.generic]]:
-    """The samples as CSV-named columns, plus the live-only truth fields when present.
-
-    One pass over the samples with plain tuples, then one array per column: the cheap way to
-    turn a thousand records a second into columns.
-    """
-    tel = [s.telemetry for s in samples]
-    cols: dict[str, npt.NDArray[np.generic]] = {
-        "t_s": np.fromiter((s.t_s for s in samples), np.float64, len(samples)),
-        "seq": np.fromiter((s.seq for s in samples), np.int64, len(samples)),
-    }
-    ints = np.array(
-        [(t.enc0, t.enc1, t.flags, t.mode0, t.mode1) for t in tel], dtype=np.int64
-    ).reshape(-1, 5)
-    floats = np.array(
-        [(t.w0_rad_s, t.w1_rad_s, t.sp0_rad_s, t.sp1_rad_s, t.duty0_q15, t.duty1_q15) for t in tel],
-        dtype=np.float64,
-    ).reshape(-1, 6)
-    for i, name in enumerate(("enc0", "enc1", "flags", "mode0", "mode1")):
-        cols[name] = ints[:, i]
-    for i, name in enumerate(("w0_rad_s", "w1_rad_s", "sp0_rad_s", "sp1_rad_s")):
-        cols[name] = floats[:, i]
-    cols["duty0"] = floats[:, 4] / 32767.0
-    cols["duty1"] = floats[:, 5] / 32767.0
-    if any(s.truth is not None for s in samples):
-        nan = (math.nan,) * 9
-        truth = np.array(
-            [
-                nan
-                if s.truth is None
-                else (
-                    s.truth.x_m,
-                    s.truth.y_m,
-                    s.truth.theta_rad,
-                    s.truth.phi0_rad,
-                    s.truth.phi1_rad,
-                    s.truth.normal_n,
-                    s.truth.friction_x_n,
-                    s.truth.friction_y_n,
-                    s.truth.contact,
-                )
-                for s in samples
-            ],
-            dtype=np.float64,
-        ).reshape(-1, 9)
-        for i, name in enumerate(("x_m", "y_m", "theta_rad", *TRUTH_EXTRA)):
-            cols[name] = truth[:, i]
-    return cols
-
-
 def _f64(cols: Columns, *names: str) -> FloatArray:
     return np.column_stack([np.asarray(cols[n], dtype=np.float64) for n in names])
+
+
+def _ns(t_s: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """Seconds to whole nanoseconds (rounded: the same instant on every entity)."""
+    return np.round(np.asarray(t_s, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def _field(name: str, kind: str, type_: pa.DataType, **meta: str) -> pa.Field:
+    return pa.field(name, type_, metadata={b"rerun:kind": kind.encode()} | {
+        f"rerun:{k}".encode(): v.encode() for k, v in meta.items()
+    })  # fmt: skip
+
+
+# The Arrow types Rerun's archetypes use (what ``LineStrips2D.columns`` etc. would build).
+_VEC2 = pa.list_(pa.field("item", pa.float32(), nullable=False), 2)
+_STRIP = pa.list_(pa.field("item", _VEC2, nullable=False))
+
+
+def _offsets(lengths: npt.ArrayLike) -> pa.Array:
+    return pa.array(np.concatenate(([0], np.cumsum(lengths))).astype(np.int32))
+
+
+class RowBatch:
+    """Rows of several entities at the same times, as one Arrow record batch sent in one call.
+
+    A column per entity and component (scalars, line strips, points) next to the timelines;
+    ``rr.send_record_batch`` splits it into one chunk per entity, the same chunks as
+    ``send_columns`` would make (the same Arrow types and Rerun metadata), but the columns are
+    built here from flat numpy arrays: the SDK's own conversions go through Python per entity,
+    per strip and per point batch, which at 10 batches a second was most of the logger's CPU.
+    """
+
+    def __init__(self, t_s: FloatArray, wall_s: FloatArray | None = None) -> None:
+        self.rows = int(t_s.size)
+        self._fields = [_field(TIMELINE, "index", pa.duration("ns"), index_name=TIMELINE)]
+        self._arrays = [pa.array(_ns(t_s).astype("timedelta64[ns]"), pa.duration("ns"))]
+        if wall_s is not None:
+            self._fields.append(
+                _field(WALL_TIMELINE, "index", pa.timestamp("ns"), index_name=WALL_TIMELINE)
+            )
+            self._arrays.append(pa.array(_ns(wall_s).astype("datetime64[ns]"), pa.timestamp("ns")))
+        self._index = [f.name for f in self._fields]
+
+    def _add(self, entity: str, archetype: str, component: str, kind: str, col: pa.Array) -> None:
+        path = entity if entity.startswith("/") else f"/{entity}"
+        self._fields.append(_field(
+            f"{path}:{archetype}:{component}", "data", col.type, entity_path=path,
+            archetype=f"rerun.archetypes.{archetype}", component=f"{archetype}:{component}",
+            component_type=f"rerun.components.{kind}",
+        ))  # fmt: skip
+        self._arrays.append(col)
+
+    def scalars(self, entity: str, values: FloatArray) -> None:
+        """Series ``values`` (rows x k) of ``entity`` (``Scalars``)."""
+        flat = np.ascontiguousarray(values, dtype=np.float64).reshape(self.rows, -1)
+        k = flat.shape[1]
+        offsets = pa.array(np.arange(0, self.rows * k + 1, k, dtype=np.int32))
+        col = pa.ListArray.from_arrays(offsets, pa.array(flat.ravel()))
+        self._add(entity, "Scalars", "scalars", "Scalar", col)
+
+    def strips(self, entity: str, points: FloatArray, strip_lengths: npt.ArrayLike,
+               strips_per_row: npt.ArrayLike) -> None:  # fmt: skip
+        """Line strips (``LineStrips2D``): all their points (n x 2) in order, then how many
+        points each strip has and how many strips each row has."""
+        vec = pa.FixedSizeListArray.from_arrays(
+            pa.array(np.ascontiguousarray(points, dtype=np.float32).ravel()), type=_VEC2
+        )
+        strips = pa.ListArray.from_arrays(_offsets(strip_lengths), vec, type=_STRIP)
+        col = pa.ListArray.from_arrays(_offsets(strips_per_row), strips)
+        self._add(entity, "LineStrips2D", "strips", "LineStrip2D", col)
+
+    def points(self, entity: str, points: FloatArray, points_per_row: npt.ArrayLike) -> None:
+        """Points (``Points2D`` positions): all of them (n x 2), and how many each row has."""
+        vec = pa.FixedSizeListArray.from_arrays(
+            pa.array(np.ascontiguousarray(points, dtype=np.float32).ravel()), type=_VEC2
+        )
+        col = pa.ListArray.from_arrays(_offsets(points_per_row), vec)
+        self._add(entity, "Points2D", "positions", "Position2D", col)
+
+    def send(self, rec: rr.RecordingStream) -> None:
+        """One call for every column added."""
+        if len(self._arrays) > len(self._index):
+            batch = pa.RecordBatch.from_arrays(self._arrays, schema=pa.schema(self._fields))
+            rr.send_record_batch(batch, recording=rec, index=self._index)
 
 
 class ColumnLogger:
@@ -272,22 +400,22 @@ class ColumnLogger:
         self._styled: set[str] = set()
         self._origin: tuple[float, float, float] | None = None
         self._last_frame_s = -math.inf
+        self._last_trail_s = -math.inf
+        self._trail_pending = False
+        self._last_drawn: tuple[float, float | None] | None = None
         self._trail = rd.Trail()
         self._drawing_styled = False
+        self._batch: RowBatch | None = None
 
     # ---------------------------------------------------------------- plumbing
 
-    def _series(
-        self, entity: str, t_s: FloatArray, values: FloatArray, names: Sequence[str]
-    ) -> None:
+    def _series(self, entity: str, values: FloatArray, names: Sequence[str]) -> None:
+        """Add a series to the batch being built (its names and style once, static)."""
         if entity not in self._styled:
             self.rec.log(entity, rr.SeriesLines(names=list(names)), static=True)
             self._styled.add(entity)
-        self.rec.send_columns(
-            entity,
-            indexes=[rr.TimeColumn(TIMELINE, duration=t_s)],
-            columns=rr.Scalars.columns(scalars=values),
-        )
+        assert self._batch is not None
+        self._batch.scalars(entity, values)
 
     def log_metadata(self, meta: Mapping[str, str]) -> None:
         """The recording's facts, once: a text document for people, a property for programs."""
@@ -302,40 +430,47 @@ class ColumnLogger:
     # ---------------------------------------------------------------- a run (telemetry)
 
     def log_run(self, cols: Columns) -> None:
-        """A batch of telemetry in the CSV's column names (sorted by time)."""
+        """A batch of telemetry in the CSV's column names (sorted by time).
+
+        ``wall_s`` (host arrival times, Unix seconds), when present, adds the wall timeline.
+        """
         t = np.asarray(cols["t_s"], dtype=np.float64)
         if t.size == 0:
             return
         self.samples += t.size
-        self._series(f"{bp.SPEED}/w0", t, _f64(cols, "w0_rad_s", "sp0_rad_s"), ("w0", "sp0"))
-        self._series(f"{bp.SPEED}/w1", t, _f64(cols, "w1_rad_s", "sp1_rad_s"), ("w1", "sp1"))
+        wall = np.asarray(cols[WALL], dtype=np.float64) if WALL in cols else None
+        self._batch = RowBatch(t, wall)
+        self._series(f"{bp.SPEED}/w0", _f64(cols, "w0_rad_s", "sp0_rad_s"), ("w0", "sp0"))
+        self._series(f"{bp.SPEED}/w1", _f64(cols, "w1_rad_s", "sp1_rad_s"), ("w1", "sp1"))
         enc = _f64(cols, "enc0", "enc1")
         angle = rd.wheel_angle_from_counts(enc, self.counts_per_rev)
-        self._series(bp.ANGLE, t, angle, ("phi0 (encoder)", "phi1 (encoder)"))
-        self._series(bp.ENCODER, t, enc, ("enc0", "enc1"))
-        self._series(bp.DUTY, t, _f64(cols, "duty0", "duty1"), ("duty0", "duty1"))
+        self._series(bp.ANGLE, angle, ("phi0 (encoder)", "phi1 (encoder)"))
+        self._series(bp.ENCODER, enc, ("enc0", "enc1"))
+        self._series(bp.DUTY, _f64(cols, "duty0", "duty1"), ("duty0", "duty1"))
         flags = np.asarray(cols["flags"], dtype=np.int64)
         bits = np.column_stack([(flags & b) != 0 for b in FLAG_BITS]).astype(np.float64)
-        self._series(bp.FLAGS, t, bits, FLAG_NAMES)
-        self._series(bp.MODE, t, _f64(cols, "mode0", "mode1"), ("mode0", "mode1"))
+        self._series(bp.FLAGS, bits, FLAG_NAMES)
+        self._series(bp.MODE, _f64(cols, "mode0", "mode1"), ("mode0", "mode1"))
         pose: FloatArray | None = None
         if "x_m" in cols:
             pose = _f64(cols, "x_m", "y_m", "theta_rad")
             rel = pose - self._origin_of(pose)
-            self._series(bp.DISPLACEMENT, t, rel[:, :2], ("x", "y"))
-            self._series(bp.HEADING, t, rel[:, 2:], ("theta",))
+            self._series(bp.DISPLACEMENT, rel[:, :2], ("x", "y"))
+            self._series(bp.HEADING, rel[:, 2:], ("theta",))
         phis: FloatArray | None = None
         if "phi0_rad" in cols:
             phis = _f64(cols, "phi0_rad", "phi1_rad")
-            self._series(bp.TRUE_ANGLE, t, phis, ("phi0 (truth)", "phi1 (truth)"))
+            self._series(bp.TRUE_ANGLE, phis, ("phi0 (truth)", "phi1 (truth)"))
             force = _f64(cols, "normal_n", "friction_x_n", "friction_y_n")
-            self._series(bp.FORCE, t, force, ("normal", "friction x", "friction y"))
-            self._series(bp.CONTACT, t, _f64(cols, "contact"), (CONTACT_NAME,))
+            self._series(bp.FORCE, force, ("normal", "friction x", "friction y"))
+            self._series(bp.CONTACT, _f64(cols, "contact"), (CONTACT_NAME,))
+        self._batch.send(self.rec)
+        self._batch = None
         if phis is None:
             phis = angle
         if pose is None:
             pose = np.zeros((t.size, 3))
-        self._draw(t, pose, phis[:, 0], phis[:, 1])
+        self._draw(t, pose, phis[:, 0], phis[:, 1], wall)
 
     # ---------------------------------------------------------------- a model trajectory
 
@@ -347,17 +482,20 @@ class ColumnLogger:
         self.samples += t.size
         x = np.asarray(cols["x_m"], dtype=np.float64)
         pose = np.column_stack((x, np.zeros_like(x), np.zeros_like(x)))
-        self._series(bp.DISPLACEMENT, t, (pose - self._origin_of(pose))[:, :1], ("x",))
-        self._series(bp.VELOCITY, t, _f64(cols, "v_m_s"), ("v",))
-        self._series(bp.TRUE_ANGLE, t, _f64(cols, "phi_rad"), ("phi0 (model)",))
-        self._series(bp.TRUE_SPEED, t, _f64(cols, "omega_rad_s"), ("w0 (model)",))
-        self._series(bp.FORCE, t, _f64(cols, "N_n", "F_n"), ("normal", "friction x"))
-        self._series(bp.TORQUE, t, _f64(cols, "M_n_m"), ("motor torque",))
+        self._batch = RowBatch(t)
+        self._series(bp.DISPLACEMENT, (pose - self._origin_of(pose))[:, :1], ("x",))
+        self._series(bp.VELOCITY, _f64(cols, "v_m_s"), ("v",))
+        self._series(bp.TRUE_ANGLE, _f64(cols, "phi_rad"), ("phi0 (model)",))
+        self._series(bp.TRUE_SPEED, _f64(cols, "omega_rad_s"), ("w0 (model)",))
+        self._series(bp.FORCE, _f64(cols, "N_n", "F_n"), ("normal", "friction x"))
+        self._series(bp.TORQUE, _f64(cols, "M_n_m"), ("motor torque",))
         mode = np.asarray(cols["mode"])
         slip = (mode == "slip") if mode.dtype.kind in "US" else mode.astype(np.float64) != 0
-        self._series(bp.CONTACT, t, slip.astype(np.float64)[:, None], (CONTACT_NAME,))
+        self._series(bp.CONTACT, slip.astype(np.float64)[:, None], (CONTACT_NAME,))
+        self._batch.send(self.rec)
+        self._batch = None
         phi = np.asarray(cols["phi_rad"], dtype=np.float64)
-        self._draw(t, pose, phi, None)
+        self._draw(t, pose, phi, None, None)
 
     # ---------------------------------------------------------------- the drawing
 
@@ -395,24 +533,31 @@ class ColumnLogger:
         )
 
     def _draw(
-        self, t: FloatArray, pose: FloatArray, phi0: FloatArray, phi1: FloatArray | None
+        self,
+        t: FloatArray,
+        pose: FloatArray,
+        phi0: FloatArray,
+        phi1: FloatArray | None,
+        wall: FloatArray | None,
     ) -> None:
         """Frames at about ``fps`` on device time, sent as columns.
 
         One entity, ``rig/body``, holds a frame's lines (case outline, then the dials, then the
         rods) and points (the four feet, then the point masses), so a batch of frames costs one
-        ``send_columns`` (plus one for the trail when it grew), not one per shape.
+        ``send_columns``, not one per shape. The trail is resent (whole) when it grew, at most
+        every :data:`TRAIL_PERIOD_S` of device time, and once more by :meth:`finish`.
         """
         idx = rd.frame_times(t, self._last_frame_s, self.fps)
         if not idx:
             return
         self._last_frame_s = float(t[idx[-1]])
-        times: list[float] = []
-        strips: list[FloatArray] = []
-        points: list[FloatArray] = []
-        n_strips: list[int] = []
-        n_points: list[int] = []
-        trail_t: list[float] = []
+        kept: list[int] = []
+        shapes: list[FloatArray] = []
+        dots: list[FloatArray] = []
+        strip_lengths: list[int] = []
+        strips_per_row: list[int] = []
+        dots_per_row: list[int] = []
+        trail_at: list[int] = []
         trails: list[FloatArray] = []
         for i in idx:
             x, y, th = (float(v) for v in pose[i])
@@ -423,45 +568,61 @@ class ColumnLogger:
                 (float(phi0[i]), None if phi1 is None else float(phi1[i])),
             )
             self._style_drawing(len(frame.rods))
-            times.append(float(t[i]))
-            shapes = [frame.case, *frame.dials, *frame.rods]
-            strips.extend(a * _FLIP for a in shapes)
-            n_strips.append(len(shapes))
-            points.append(np.concatenate((frame.feet, frame.masses)) * _FLIP)
-            n_points.append(len(points[-1]))
-            if self._trail.add(x, y):
-                trail_t.append(float(t[i]))
-                trails.append(self._trail.array() * _FLIP)
-        if not times:
+            kept.append(i)
+            parts = [frame.case, *frame.dials, *frame.rods]
+            shapes.extend(parts)
+            strip_lengths.extend(len(a) for a in parts)
+            strips_per_row.append(len(parts))
+            dots.append(np.concatenate((frame.feet, frame.masses)))
+            dots_per_row.append(len(dots[-1]))
+            self._trail_pending |= self._trail.add(x, y)
+            if self._trail_pending and t[i] - self._last_trail_s >= TRAIL_PERIOD_S:
+                trail_at.append(i)
+                trails.append(self._trail.array())
+                self._last_trail_s, self._trail_pending = float(t[i]), False
+        if not kept:
             return
-        self.frames += len(times)
-        self.rec.send_columns(
-            f"{bp.RIG}/body",
-            indexes=[rr.TimeColumn(TIMELINE, duration=np.array(times))],
-            columns=[
-                *rr.LineStrips2D.columns(strips=strips).partition(n_strips),
-                *rr.Points2D.columns(positions=np.concatenate(points)).partition(n_points),
-            ],
-        )
+        self._last_drawn = (float(t[kept[-1]]), None if wall is None else float(wall[kept[-1]]))
+        self.frames += len(kept)
+        body = RowBatch(t[kept], None if wall is None else wall[kept])
+        body.strips(f"{bp.RIG}/body", np.concatenate(shapes) * _FLIP, strip_lengths,
+                    strips_per_row)  # fmt: skip
+        body.points(f"{bp.RIG}/body", np.concatenate(dots) * _FLIP, dots_per_row)
+        body.send(self.rec)
         if trails:
-            self.rec.send_columns(
-                f"{bp.RIG}/trail",
-                indexes=[rr.TimeColumn(TIMELINE, duration=np.array(trail_t))],
-                columns=rr.LineStrips2D.columns(strips=trails),
+            self._send_trail(t[trail_at], None if wall is None else wall[trail_at], trails)
+
+    def _send_trail(
+        self, t: FloatArray, wall: FloatArray | None, trails: Sequence[FloatArray]
+    ) -> None:
+        rows = RowBatch(t, wall)
+        rows.strips(f"{bp.RIG}/trail", np.concatenate(trails) * _FLIP,
+                    [len(a) for a in trails], [1] * len(trails))  # fmt: skip
+        rows.send(self.rec)
+
+    def finish(self) -> None:
+        """The trail's last growth, if it was held back (call before the stream closes)."""
+        if self._trail_pending and self._last_drawn is not None:
+            t, wall = self._last_drawn
+            self._send_trail(
+                np.array([t]), None if wall is None else np.array([wall]), [self._trail.array()]
             )
+            self._trail_pending = False
 
 
 # --------------------------------------------------------------------------- the listener
 
 
-class RerunLogger:
+class RerunLogger(BatchWorker):
     """A rig listener that records telemetry to a Rerun stream from a worker thread.
 
-    ``logger(sample)`` (on the rig's reader thread) only appends to a bounded deque; the worker
-    sends what has gathered every ``interval_s`` seconds. :meth:`close` must be called (the CLI
-    does, in ``finally``); it is idempotent and never raises for the sink's sake: a failure of
-    the recording is kept in :attr:`error` and reported by the caller as a warning, so it can
-    never hide the command's own error or change its exit code.
+    ``logger(sample)`` (on the rig's reader thread) only hands the sample over
+    (:class:`~eccbridge.recording.worker.BatchWorker`); the worker sends what has gathered every
+    ``interval_s`` seconds (:data:`FILE_INTERVAL_S`; :data:`LIVE_INTERVAL_S` for a live view).
+    :meth:`close` must be called (the CLI does, in ``finally``; a ``with`` block does too); it
+    is idempotent and never raises for the sink's sake: a failure of the recording is kept in
+    :attr:`error` and reported by the caller as a warning, so it can never hide the command's
+    own error or change its exit code.
     """
 
     def __init__(
@@ -469,83 +630,30 @@ class RerunLogger:
         rec: rr.RecordingStream,
         *,
         counts_per_rev: int = DEFAULT_COUNTS_PER_REV,
-        interval_s: float = 0.1,
+        interval_s: float = FILE_INTERVAL_S,
         fps: float = 30.0,
         max_pending: int = 200_000,
         close_timeout_s: float = 10.0,
     ) -> None:
-        if not 0.0 < interval_s <= 1.0:
-            raise UsageError(f"interval_s must be in (0, 1] s, got {interval_s}")
         self.rec = rec
         self.columns = ColumnLogger(rec, counts_per_rev=counts_per_rev, fps=fps)
-        self.interval_s = interval_s
-        self.max_pending = max_pending
-        self.close_timeout_s = close_timeout_s
-        self.dropped = 0
-        self.error: BaseException | None = None
-        self.batches = 0
-        self._pending: collections.deque[Sample] = collections.deque()
-        self._stop = threading.Event()
-        self._closed = False
-        self._close_lock = threading.Lock()
-        self._worker = threading.Thread(target=self._run, name="eccbridge-rerun", daemon=True)
-        self._worker.start()
-
-    def __call__(self, sample: Sample) -> None:
-        """On the reader thread: hand the sample over, nothing else (drop it if far behind)."""
-        if len(self._pending) >= self.max_pending or self._closed:
-            self.dropped += 1
-            return
-        self._pending.append(sample)
+        super().__init__(
+            name="eccbridge-rerun",
+            interval_s=interval_s,
+            max_pending=max_pending,
+            close_timeout_s=close_timeout_s,
+        )
 
     def log_metadata(self, meta: Mapping[str, str]) -> None:
         """Log the recording's metadata (call before the run; from the command's thread)."""
         self.columns.log_metadata(meta)
 
-    def _drain(self) -> None:
-        n = len(self._pending)
-        if n == 0 or self.error is not None:
-            return
-        batch = [self._pending.popleft() for _ in range(n)]
-        try:
-            self.columns.log_run(samples_to_columns(batch))
-            self.batches += 1
-        except Exception as exc:  # the recording fails, never the run
-            self.error = exc
+    def handle(self, samples: list[Sample], wall_s: list[float]) -> None:
+        self.columns.log_run(samples_to_columns(samples, wall_s))
 
-    def _run(self) -> None:
-        while not self._stop.wait(self.interval_s):
-            self._drain()
-
-    def close(self) -> None:
-        """Send what is left, flush, disconnect (the footer); idempotent, bounded in time."""
-        with self._close_lock:
-            if self._closed:
-                return
-            self._closed = True
-        self._stop.set()
-        self._worker.join(self.close_timeout_s)
-        if self._worker.is_alive():
-            self.error = self.error or TimeoutError("the recording worker did not stop")
-        else:
-            self._drain()
+    def finish(self) -> None:
         try:
+            if self.error is None:
+                self.columns.finish()
+        finally:
             close_stream(self.rec, self.close_timeout_s)
-        except Exception as exc:
-            self.error = self.error or exc
-
-    def __enter__(self) -> RerunLogger:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def device_metadata(info: DeviceInfo | None) -> dict[str, str]:
-    """Metadata of a rig's handshake: firmware, protocol and schema, board, limits, port."""
-    out: dict[str, str] = {}
-    if info is not None:
-        for line in info.lines():
-            key, _, value = line.partition(": ")
-            out[key] = value
-    return out

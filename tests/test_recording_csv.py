@@ -1,0 +1,45 @@
+"""The run CSV: float columns load as floats, integer columns as integers (pandas, numpy, csv)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from eccbridge import protocol as p
+from eccbridge.recording import BASE_COLUMNS, TRUTH_COLUMNS, CsvWriter
+from eccbridge.recording.columns import BY_NAME
+from eccbridge.rig import Sample
+
+
+def _sample(i: int, w0: float, truth: bool) -> Sample:
+    tel = p.Telemetry(i * 1000, i, 0, 0, w0, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    g = p.GroundTruth(i * 1000, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0) if truth else None
+    return Sample(i / 1000.0, i, tel, g)
+
+
+def test_all_zero_float_columns_load_as_floats(tmp_path: Path) -> None:
+    path = tmp_path / "zero.csv"
+    with CsvWriter(path, truth=True) as w:
+        for i in range(5):
+            w(_sample(i, 0.0, truth=True))  # every float quantity exactly zero
+    df = pd.read_csv(path)
+    assert tuple(df.columns) == BASE_COLUMNS + TRUTH_COLUMNS
+    for name in df.columns:
+        kind = "f" if BY_NAME[name].dtype is np.float64 else "i"
+        assert df[name].dtype.kind == kind, (name, df[name].dtype)
+
+
+def test_whole_numbers_and_large_values_stay_floats(tmp_path: Path) -> None:
+    path = tmp_path / "big.csv"
+    values = [100000.0, 1234567.0, -3.0, 1e-7, math.nan, math.inf]
+    with CsvWriter(path) as w:
+        for i, v in enumerate(values):
+            w(_sample(i, v, truth=False))
+    df = pd.read_csv(path)
+    assert df["w0_rad_s"].dtype == np.float64
+    text = [line.split(",")[4] for line in path.read_text().splitlines()[1:]]
+    assert text == ["100000.0", "1.23457e+06", "-3.0", "1e-07", "nan", "nan"]
+    assert df["t_s"].dtype == np.float64 and df["seq"].dtype == np.int64
