@@ -22,7 +22,7 @@ from eccbridge.rig import Rig
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> tuple[TelemetryRecorder, Path]:
-    """One second of telemetry with ground truth on the lockstep rig, recorded and written as CSV."""
+    """One second of telemetry with ground truth (lockstep rig), recorded and written as CSV."""
     path = tmp_path_factory.mktemp("arrays") / "r.csv"
     with Rig.open("sim://?lockstep=1") as rig, CsvWriter(path, truth=True) as csv:
         recorder = TelemetryRecorder(rig, chunk=64)  # several chunks: the merge is exercised
