@@ -43,3 +43,16 @@ def test_whole_numbers_and_large_values_stay_floats(tmp_path: Path) -> None:
     text = [line.split(",")[4] for line in path.read_text().splitlines()[1:]]
     assert text == ["100000.0", "1.23457e+06", "-3.0", "1e-07", "nan", "nan"]
     assert df["t_s"].dtype == np.float64 and df["seq"].dtype == np.int64
+
+
+def test_the_docs_list_every_column_with_its_unit() -> None:
+    """docs/recording.md's column tables are columns.py's (name, unit, type, meaning)."""
+    from eccbridge.recording.columns import MODEL, POSE, TELEMETRY, TRUTH_EXTRA
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "recording.md").read_text()
+    types = {np.float64: "float", np.int64: "integer", np.str_: "text"}
+    for column in (*TELEMETRY, *POSE, *TRUTH_EXTRA, *MODEL):
+        row = (
+            f"| `{column.name}` | {column.unit or '-'} | {types[column.dtype]} | {column.meaning} |"
+        )
+        assert row in doc, row
