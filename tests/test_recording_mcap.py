@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -14,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 import rerun_readback as rb
+from cli_process import interrupt_a_run
 from click.testing import CliRunner
 from mcap.reader import make_reader
 
@@ -134,25 +133,11 @@ def test_lost_port_leaves_a_finished_file(tmp_path: Path) -> None:
 
 def test_ctrl_c_leaves_a_finished_file(tmp_path: Path) -> None:
     csv_path, mcap = tmp_path / "i.csv", tmp_path / "i.mcap"
-    proc = subprocess.Popen(
-        [ECCBRIDGE, "run", "--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress",
-         "--csv", str(csv_path), "--mcap", str(mcap)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
-        while time.monotonic() < deadline and proc.poll() is None:
-            if csv_path.exists() and csv_path.read_text().count("\n") > 30:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130 and err.strip() == "eccbridge: error: interrupted"
+    code, err = interrupt_a_run(
+        ["--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress", "--mcap", str(mcap)],
+        csv_path,
+    )
+    assert code == 130 and err.strip() == "eccbridge: error: interrupted"
     _check_against_csv(mcap, csv_path)
 
 

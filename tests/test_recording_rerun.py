@@ -7,11 +7,6 @@ the tests are fast; the recording is read back with ``rr.chunk.RrdReader`` as a 
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
-import subprocess
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,6 +14,7 @@ import numpy as np
 import pytest
 import rerun as rr
 import rerun_readback as rb
+from cli_process import free_port, running_viewer
 from click.testing import CliRunner
 
 from eccbridge import protocol as p
@@ -263,27 +259,14 @@ def test_frame_times_hold_the_rate_across_batches() -> None:
 
 def test_viewer_and_save_at_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A running viewer is reached (here a headless gRPC proxy), and the file is still written."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = subprocess.Popen(
-        [rb.RERUN, "--serve-grpc", "--port", str(port), "--server-memory-limit", "100MB"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
-        while not rl._port_open(port) and time.monotonic() < deadline:
-            time.sleep(0.05)
+    port = free_port()
+    with running_viewer(port):
         monkeypatch.setattr(rl, "VIEWER_PORT", port)
         rrd = tmp_path / "both.rrd"
         code, _, err = invoke(
             "run", "--port", SIM, "--profile", "w0=duty:-1@1rev", "--no-progress",
             "--viewer", "--save", str(rrd),
         )  # fmt: skip
-    finally:
-        # `rerun` is a Python wrapper around the binary: end the session it leads, both of them.
-        os.killpg(server.pid, signal.SIGTERM)
-        server.wait(10)
     assert code == 0 and err == "", err  # no warning: the viewer was reached
     assert rb.verify(rrd).returncode == 0
     assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 10

@@ -8,15 +8,13 @@ the logger's ``close()``. The CSV of the same run says which samples the recordi
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun_readback as rb
+from cli_process import interrupt_a_run
 from click.testing import CliRunner
 
 from eccbridge.cli import main
@@ -40,26 +38,11 @@ def _same_samples(csv_path: Path, rrd: Path) -> int:
 
 def test_ctrl_c_leaves_a_valid_recording(tmp_path: Path) -> None:
     csv_path, rrd = tmp_path / "i.csv", tmp_path / "i.rrd"
-    env = {**os.environ, "RERUN_STRICT": "1"}
-    proc = subprocess.Popen(
-        [ECCBRIDGE, "run", "--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress",
-         "--csv", str(csv_path), "--save", str(rrd)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    code, err = interrupt_a_run(
+        ["--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress", "--save", str(rrd)],
+        csv_path, env={**os.environ, "RERUN_STRICT": "1"},
     )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
-        while time.monotonic() < deadline and proc.poll() is None:
-            if csv_path.exists() and csv_path.read_text().count("\n") > 30:
-                break
-            time.sleep(0.05)
-        assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, err
+    assert code == 130, err
     assert err.strip() == "eccbridge: error: interrupted"
     res = rb.verify(rrd)
     assert res.returncode == 0, res.stderr

@@ -4,10 +4,6 @@ and the logger's hand-built Arrow columns against the SDK's own."""
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,6 +12,7 @@ import numpy as np
 import pytest
 import rerun as rr
 import rerun_readback as rb
+from cli_process import free_port, running_viewer
 from click.testing import CliRunner
 
 from eccbridge.cli import main
@@ -31,30 +28,12 @@ def invoke(*args: str) -> tuple[int, str, str]:
     return result.exit_code, result.stdout, result.stderr
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
 @pytest.fixture
 def viewer(tmp_path: Path) -> Iterator[tuple[int, Path]]:
     """A viewer that already runs: a headless Rerun gRPC proxy saving what reaches it."""
-    port, got = _free_port(), tmp_path / "viewer.rrd"
-    server = subprocess.Popen(
-        [rb.RERUN, "--serve-grpc", "--port", str(port), "--server-memory-limit", "100MB",
-         "--save", str(got)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
-        while not rl._port_open(port) and time.monotonic() < deadline:
-            time.sleep(0.05)
+    port, got = free_port(), tmp_path / "viewer.rrd"
+    with running_viewer(port, got):
         yield port, got
-    finally:
-        os.killpg(server.pid, signal.SIGTERM)
-        server.wait(10)
 
 
 def _recordings(path: Path) -> dict[str, int]:
@@ -92,7 +71,7 @@ def test_two_runs_side_by_side_in_one_running_viewer(
 def test_connect_to_nothing_warns_at_once_and_saves(tmp_path: Path) -> None:
     rrd = tmp_path / "n.rrd"
     start = time.monotonic()
-    code, out, err = invoke(*RUN, "--connect", f"127.0.0.1:{_free_port()}", "--save", str(rrd))
+    code, out, err = invoke(*RUN, "--connect", f"127.0.0.1:{free_port()}", "--save", str(rrd))
     elapsed = time.monotonic() - start
     assert code == 0 and "revolutions: w0 -1.0" in out
     assert err.count("\n") == 1 and err.startswith("eccbridge: warning: --connect: no viewer")

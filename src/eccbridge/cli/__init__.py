@@ -25,6 +25,7 @@ from eccbridge.cli import config, logs
 from eccbridge.cli.common import (
     CONTEXT_SETTINGS,
     VERBOSITY_META,
+    OneLineParsing,
     fail,
     one_line_errors,
     usage_message,
@@ -45,7 +46,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-class LazyGroup(click.Group):
+class LazyGroup(OneLineParsing, click.Group):
     """A click group whose subcommands are imported on first use; usage errors in one line."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
@@ -71,12 +72,8 @@ class LazyGroup(click.Group):
         parent: click.Context | None = None,
         **extra: Any,
     ) -> click.Context:
-        if not args:  # bare `eccbridge`: the help, a question answered (exit 0)
-            args = ["--help"]
-        try:
-            return super().make_context(info_name, args, parent, **extra)
-        except click.UsageError as exc:
-            fail(usage_message(exc), UsageError.exit_code)
+        # bare `eccbridge`: the help, a question answered (exit 0)
+        return super().make_context(info_name, args or ["--help"], parent, **extra)
 
     def resolve_command(
         self, ctx: click.Context, args: list[str]

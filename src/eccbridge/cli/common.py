@@ -77,13 +77,8 @@ def group_verbosity(ctx: click.Context) -> int:
     return int(value)
 
 
-class OneLineCommand(click.Command):
-    """A click command whose every failure is one line, with ``-v``/``-q`` (module docstring)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("context_settings", {}).update(CONTEXT_SETTINGS)
-        super().__init__(*args, **kwargs)
-        self.params.extend(verbosity_options())
+class OneLineParsing(click.Command):
+    """Parsing whose usage errors are one line and exit 2 (the group's and every command's)."""
 
     def make_context(
         self,
@@ -96,6 +91,15 @@ class OneLineCommand(click.Command):
             return super().make_context(info_name, args, parent, **extra)
         except click.UsageError as exc:
             fail(usage_message(exc), UsageError.exit_code)
+
+
+class OneLineCommand(OneLineParsing):
+    """A click command whose every failure is one line, with ``-v``/``-q`` (module docstring)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("context_settings", {}).update(CONTEXT_SETTINGS)
+        super().__init__(*args, **kwargs)
+        self.params.extend(verbosity_options())
 
     def invoke(self, ctx: click.Context) -> Any:
         verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)

@@ -26,7 +26,6 @@ import csv
 import threading
 from collections.abc import Mapping
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -163,11 +162,6 @@ class TelemetryRecorder:
             self.rig.add_listener(self)
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self.rig is not None:
             self.rig.remove_listener(self)

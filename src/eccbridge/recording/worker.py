@@ -19,7 +19,6 @@ from __future__ import annotations
 import collections
 import threading
 import time
-from types import TracebackType
 from typing import Self
 
 from eccbridge.errors import UsageError
@@ -102,10 +101,5 @@ class BatchWorker:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
