@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
-from typing import Any
 
 import click
 
@@ -65,16 +64,6 @@ class LazyGroup(OneLineParsing, click.Group):
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 
-    def make_context(
-        self,
-        info_name: str | None,
-        args: list[str],
-        parent: click.Context | None = None,
-        **extra: Any,
-    ) -> click.Context:
-        # bare `eccbridge`: the help, a question answered (exit 0)
-        return super().make_context(info_name, args or ["--help"], parent, **extra)
-
     def resolve_command(
         self, ctx: click.Context, args: list[str]
     ) -> tuple[str | None, click.Command | None, list[str]]:
@@ -91,7 +80,10 @@ class LazyGroup(OneLineParsing, click.Group):
         return {name: command for name, command in found.items() if command is not None}
 
 
-@click.group(cls=LazyGroup, name="eccbridge", context_settings=CONTEXT_SETTINGS)
+@click.group(
+    cls=LazyGroup, name="eccbridge", context_settings=CONTEXT_SETTINGS,
+    invoke_without_command=True, no_args_is_help=False,
+)  # fmt: skip
 @click.version_option(
     __version__, "-V", "--version", prog_name="eccbridge", message="%(prog)s %(version)s"
 )
@@ -110,9 +102,12 @@ def main(ctx: click.Context, config_path: Path | None, verbose: int, quiet: int)
     ctx.meta[VERBOSITY_META] = verbose - quiet
     logs.configure(verbose - quiet)
     name = ctx.invoked_subcommand
+    if name is None:  # bare `eccbridge`: the help, a question answered (exit 0)
+        click.echo(ctx.get_help())
+        return
     group = ctx.command
     assert isinstance(group, LazyGroup)
     source, data = config.load(config_path)
-    if source is None or name is None:
+    if source is None:
         return
     ctx.default_map = {name: config.defaults_for(data, source, name, group.all_commands(ctx))}
