@@ -4,6 +4,7 @@ and the logger's hand-built Arrow columns against the SDK's own."""
 from __future__ import annotations
 
 import math
+import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 import rerun as rr
 import rerun_readback as rb
-from cli_process import free_port, running_viewer
+from cli_process import ECCBRIDGE, free_port, running_viewer
 from click.testing import CliRunner
 
 from eccbridge.cli import main
@@ -165,3 +166,25 @@ def test_row_batch_makes_the_sdks_own_chunks(tmp_path: Path) -> None:
         for a, b in zip(sdk, ours, strict=True):
             assert a[:3] == b[:3]  # name, Arrow type, Rerun metadata
             assert str(a[3]) == str(b[3])  # values (NaN compares by its text)
+
+
+def test_a_viewer_that_goes_away_costs_the_live_view_only(tmp_path: Path) -> None:
+    """The run and its file go on; at most a warning at the end, none of Rerun's own lines."""
+    port, rrd, csv_path = free_port(), tmp_path / "g.rrd", tmp_path / "g.csv"
+    with running_viewer(port):
+        proc = subprocess.Popen(
+            [ECCBRIDGE, "run", "sim://", "--profile", "w0=duty:-1@3s", "--no-progress",
+             "--connect", str(port), "--save", str(rrd), "--csv", str(csv_path)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
+        while time.monotonic() < deadline and proc.poll() is None:
+            if csv_path.exists() and csv_path.read_text().count("\n") > 30:
+                break  # streaming to the viewer for a while: now it goes away
+            time.sleep(0.05)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "revolutions: w0" in out, err
+    assert "no viewer listens" not in err  # it was reached
+    assert all(line.startswith("eccbridge: warning: ") for line in err.splitlines()), err
+    assert rb.verify(rrd).returncode == 0
+    assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 150  # the whole run, ~76 Hz for 3 s

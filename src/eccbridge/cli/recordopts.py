@@ -26,7 +26,7 @@ import contextlib
 import functools
 import logging
 from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -122,7 +122,11 @@ class LiveRecording:
 
     rerun: RerunLogger | None = None
     mcap: McapLogger | None = None
-    listeners: list[Callable[..., None]] = field(default_factory=list)
+
+    @property
+    def listeners(self) -> list[RerunLogger | McapLogger]:
+        """The recorders there are, each a rig listener."""
+        return [w for w in (self.mcap, self.rerun) if w is not None]
 
 
 def start_recording(
@@ -143,7 +147,6 @@ def start_recording(
             from eccbridge.recording.mcap_writer import McapLogger
 
             out.mcap = McapLogger(request.mcap, facts)
-            out.listeners.append(out.mcap)
         if request.rerun:
             from eccbridge.recording import rerun_logger as rl
 
@@ -157,7 +160,6 @@ def start_recording(
                 interval = rl.LIVE_INTERVAL_S if live else rl.FILE_INTERVAL_S
                 out.rerun = rl.RerunLogger(rec, counts_per_rev=cpr, interval_s=interval)
                 out.rerun.log_metadata(facts)
-                out.listeners.append(out.rerun)
     except BaseException:
         _close_all(out)
         raise
@@ -177,9 +179,8 @@ def device_metadata(info: DeviceInfo | None) -> dict[str, str]:
 
 
 def _close_all(recording: LiveRecording) -> None:
-    for what, worker in (("MCAP file", recording.mcap), ("Rerun recording", recording.rerun)):
-        if worker is None:
-            continue
+    for worker in recording.listeners:
+        what = "MCAP file" if worker is recording.mcap else "Rerun recording"
         try:
             worker.close()
         except Exception as exc:  # the command's own outcome must stand
@@ -210,16 +211,6 @@ class OfflineRecording:
         self.rerun = rerun
         self.mcap = mcap
 
-    @property
-    def counts_per_rev(self) -> int | None:
-        """Encoder counts per revolution of the drawing's dials (a run's CSV has no angles)."""
-        return None if self.rerun is None else self.rerun.counts_per_rev
-
-    @counts_per_rev.setter
-    def counts_per_rev(self, value: int) -> None:
-        if self.rerun is not None:
-            self.rerun.counts_per_rev = value
-
     def log_run(self, cols: Columns) -> None:
         """A batch of a run's telemetry (a CSV of ``run``/``goto``)."""
         if self.rerun is not None:
@@ -235,8 +226,13 @@ class OfflineRecording:
             self.mcap.write_model(cols)
 
 
-def open_recording(request: RecordingRequest, meta: Mapping[str, str]) -> OfflineRecording | None:
+def open_recording(
+    request: RecordingRequest, meta: Mapping[str, str], *, counts_per_rev: int | None = None
+) -> OfflineRecording | None:
     """The recorders of a command without a rig, metadata logged, or None.
+
+    ``counts_per_rev``: of the rig whose telemetry is replayed (the drawing's dials from the
+    encoder counts); default the simulated rig's.
 
     Opened before the work starts, so an unwritable path is refused at once and a run that
     fails half-way still leaves valid (shorter) files after :func:`close_recording`.
@@ -262,7 +258,8 @@ def open_recording(request: RecordingRequest, meta: Mapping[str, str]) -> Offlin
                 mcap.finish()
             raise
         if rec is not None:
-            columns = rl.ColumnLogger(rec)
+            cpr = counts_per_rev if counts_per_rev is not None else rl.DEFAULT_COUNTS_PER_REV
+            columns = rl.ColumnLogger(rec, counts_per_rev=cpr)
             columns.log_metadata(meta)
     if columns is None and mcap is None:
         return None

@@ -109,11 +109,9 @@ def command(csv_path: Path, counts_per_rev: int, recording: RecordingRequest) ->
         meta = {"command": "replay", "source": str(csv_path), "kind": f"CSV of {kind}"}
         if kind == "run":
             meta["counts_per_rev"] = str(counts_per_rev)
-        recorders = open_recording(recording, meta)
+        recorders = open_recording(recording, meta, counts_per_rev=counts_per_rev)
         rows_total = 0
         try:
-            if recorders is not None:
-                recorders.counts_per_rev = counts_per_rev
             line = 2
             while True:
                 try:
