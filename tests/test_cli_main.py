@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -120,13 +119,16 @@ def test_every_command_takes_verbose_and_quiet() -> None:
 
 def test_shell_completion() -> None:
     """click's completion works through the lazy group (commands and their options)."""
-    env = {**os.environ, "_ECCBRIDGE_COMPLETE": "bash_source"}
-    proc = subprocess.run([ECCBRIDGE], env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0 and "_eccbridge_completion" in proc.stdout
-    env = {**os.environ, "_ECCBRIDGE_COMPLETE": "bash_complete", "COMP_WORDS": "eccbridge ru",
-           "COMP_CWORD": "1"}  # fmt: skip
-    proc = subprocess.run([ECCBRIDGE], env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0 and "plain,run" in proc.stdout.splitlines()
-    env["COMP_WORDS"], env["COMP_CWORD"] = "eccbridge run --pro", "2"
-    proc = subprocess.run([ECCBRIDGE], env=env, capture_output=True, text=True, timeout=60)
-    assert "plain,--profile" in proc.stdout.splitlines()
+
+    def complete(**env: str) -> str:
+        result = CliRunner().invoke(main, [], env=env, prog_name="eccbridge")
+        assert result.exit_code == 0, result.output
+        return result.stdout
+
+    assert "_eccbridge_completion" in complete(_ECCBRIDGE_COMPLETE="bash_source")
+    out = complete(_ECCBRIDGE_COMPLETE="bash_complete", COMP_WORDS="eccbridge ru", COMP_CWORD="1")
+    assert "plain,run" in out.splitlines()
+    out = complete(
+        _ECCBRIDGE_COMPLETE="bash_complete", COMP_WORDS="eccbridge run --pro", COMP_CWORD="2"
+    )
+    assert "plain,--profile" in out.splitlines()

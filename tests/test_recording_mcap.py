@@ -151,3 +151,6 @@ def test_missing_extra_and_bad_path_are_one_line(
         code, _, err = invoke(*args, "--mcap", str(tmp_path / "x.mcap"))
         assert code == 2 and err.count("\n") == 1
         assert "--mcap needs the mcap extra" in err and "eccbridge[mcap]" in err
+    code, _, err = invoke("run", "/dev/nonexistent-eccbridge", "--profile", "w0=duty:1@1s",
+                          "--mcap", str(tmp_path / "x.mcap"))  # fmt: skip
+    assert code == 2 and "mcap extra" in err  # before the port is opened (else exit 3)

@@ -87,6 +87,10 @@ def test_a_malformed_connect_url_is_a_usage_error(url: str) -> None:
     assert code == 2 and err.startswith("eccbridge: error: --connect") and err.count("\n") == 1
     with pytest.raises(UsageError):
         rl.viewer_url(url)
+    # checked before the port is opened: a usage error, not the missing device's exit 3
+    code, _, err = invoke("run", "/dev/nonexistent-eccbridge", "--profile",
+                          "w0=duty:1@1s", "--connect", url)  # fmt: skip
+    assert code == 2 and err.startswith("eccbridge: error: --connect")
 
 
 def test_viewer_url_forms() -> None:
@@ -173,13 +177,13 @@ def test_a_viewer_that_goes_away_costs_the_live_view_only(tmp_path: Path) -> Non
     port, rrd, csv_path = free_port(), tmp_path / "g.rrd", tmp_path / "g.csv"
     with running_viewer(port):
         proc = subprocess.Popen(
-            [ECCBRIDGE, "run", "sim://", "--profile", "w0=duty:-1@3s", "--no-progress",
+            [ECCBRIDGE, "run", "sim://", "--profile", "w0=duty:-1@2s", "--no-progress",
              "--connect", str(port), "--save", str(rrd), "--csv", str(csv_path)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
         while time.monotonic() < deadline and proc.poll() is None:
-            if csv_path.exists() and csv_path.read_text().count("\n") > 30:
+            if csv_path.exists() and csv_path.read_text().count("\n") > 20:
                 break  # streaming to the viewer for a while: now it goes away
             time.sleep(0.05)
     out, err = proc.communicate(timeout=60)
@@ -187,4 +191,4 @@ def test_a_viewer_that_goes_away_costs_the_live_view_only(tmp_path: Path) -> Non
     assert "no viewer listens" not in err  # it was reached
     assert all(line.startswith("eccbridge: warning: ") for line in err.splitlines()), err
     assert rb.verify(rrd).returncode == 0
-    assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 150  # the whole run, ~76 Hz for 3 s
+    assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 100  # the whole run, ~76 Hz for 2 s

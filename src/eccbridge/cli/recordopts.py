@@ -63,6 +63,24 @@ class RecordingRequest:
         """Whether anything is to be recorded."""
         return self.rerun or self.mcap is not None
 
+    def prepare(self) -> None:
+        """Load what the recording needs and check what can be checked, before the rig opens.
+
+        Importing rerun takes a second or more (several on a loaded machine); done while a rig
+        is open it holds the interpreter lock against the rig's reader thread, whose late
+        heartbeats then trip the device's host watchdog. A malformed ``--connect`` URL and a
+        missing ``mcap`` extra are usage errors here, before anything moves.
+        """
+        if self.rerun:
+            from eccbridge.recording import rerun_logger as rl
+
+            if self.connect is not None:
+                rl.viewer_url(self.connect)
+        if self.mcap is not None:
+            from eccbridge.recording import mcap_writer
+
+            mcap_writer.require_extra()
+
     def outputs(self) -> list[str]:
         """Where the recording goes, for a summary line."""
         out = [str(p) for p in (self.save, self.mcap) if p is not None]
@@ -87,6 +105,7 @@ def recording_options(func: F) -> F:
         **kwargs: Any,
     ) -> Any:
         request = RecordingRequest(save_path, viewer, connect_url, recording_id, mcap_path)
+        request.prepare()
         return func(*args, recording=request, **kwargs)
 
     path = click.Path(dir_okay=False, path_type=Path)

@@ -140,6 +140,14 @@ def _pose(x: float, y: float, theta: float, t_ns: int) -> dict[str, Any]:
     }
 
 
+def require_extra() -> None:
+    """Raise a :class:`UsageError` naming the extra unless the ``mcap`` package is installed."""
+    try:
+        import mcap.writer  # noqa: F401
+    except ImportError:
+        raise UsageError(f"--mcap needs the mcap extra: {_EXTRA_NOTE}") from None
+
+
 class McapFile:
     """An MCAP file of one run or trajectory; :meth:`finish` (idempotent) makes it readable.
 
@@ -148,10 +156,9 @@ class McapFile:
     """
 
     def __init__(self, path: Path, meta: Mapping[str, str] | None = None) -> None:
-        try:
-            from mcap.writer import Writer
-        except ImportError:
-            raise UsageError(f"--mcap needs the mcap extra: {_EXTRA_NOTE}") from None
+        require_extra()
+        from mcap.writer import Writer
+
         self.path = path
         try:
             self._fh: IO[bytes] = path.open("wb")
