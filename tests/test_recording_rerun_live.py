@@ -177,7 +177,7 @@ def test_a_viewer_that_goes_away_costs_the_live_view_only(tmp_path: Path) -> Non
     port, rrd, csv_path = free_port(), tmp_path / "g.rrd", tmp_path / "g.csv"
     with running_viewer(port):
         proc = subprocess.Popen(
-            [ECCBRIDGE, "run", "sim://", "--profile", "w0=duty:-1@2s", "--no-progress",
+            [ECCBRIDGE, "run", SIM, "--profile", "w0=duty:-1@4s", "--no-progress",
              "--connect", str(port), "--save", str(rrd), "--csv", str(csv_path)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
@@ -191,4 +191,4 @@ def test_a_viewer_that_goes_away_costs_the_live_view_only(tmp_path: Path) -> Non
     assert "no viewer listens" not in err  # it was reached
     assert all(line.startswith("eccbridge: warning: ") for line in err.splitlines()), err
     assert rb.verify(rrd).returncode == 0
-    assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 100  # the whole run, ~76 Hz for 2 s
+    assert rb.read(rrd)["/telemetry/encoder"].t_ns.size > 250  # the whole run, ~76 Hz for 4 s

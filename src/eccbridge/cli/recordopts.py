@@ -66,16 +66,19 @@ class RecordingRequest:
     def prepare(self) -> None:
         """Load what the recording needs and check what can be checked, before the rig opens.
 
-        Importing rerun takes a second or more (several on a loaded machine); done while a rig
-        is open it holds the interpreter lock against the rig's reader thread, whose late
-        heartbeats then trip the device's host watchdog. A malformed ``--connect`` URL and a
-        missing ``mcap`` extra are usage errors here, before anything moves.
+        Importing rerun (and, through pyarrow, pandas where it is installed) takes a second or
+        more, several on a loaded machine; done while a rig is open it holds the interpreter
+        lock against the rig's reader thread, whose late heartbeats then trip the device's host
+        watchdog (and in lockstep, device time stands still meanwhile). A malformed
+        ``--connect`` URL and a missing ``mcap`` extra are usage errors here, before anything
+        moves.
         """
         if self.rerun:
             from eccbridge.recording import rerun_logger as rl
 
             if self.connect is not None:
                 rl.viewer_url(self.connect)
+            rl.warm_up()
         if self.mcap is not None:
             from eccbridge.recording import mcap_writer
 

@@ -179,6 +179,17 @@ def start_viewer(port: int | None = None, timeout_s: float = 8.0) -> str:
     raise ViewerUnavailable(f"the viewer did not listen on port {port} within {timeout_s:g} s")
 
 
+def warm_up() -> None:
+    """Load now what the first recording would load lazily, while nothing else is running.
+
+    pyarrow imports pandas, where it is installed, on its first array of text (which the
+    blueprint's first use makes): hundreds of modules, seconds on a loaded machine. A command
+    calls this before it opens the rig, so the import does not hold the interpreter lock
+    against the rig's reader thread.
+    """
+    pa.array(["eccbridge"], type=pa.utf8())
+
+
 def viewer_url(text: str) -> str:
     """The gRPC URL of ``--connect``: a URL as Rerun takes it, ``HOST:PORT`` or a ``PORT``.
 
