@@ -16,11 +16,11 @@ wheels together, Table 3 all of it to the longitudinal pendulum); 0.25 kg is a p
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
-from sim_backend.model.params import FieldSpec, validate_fields
+from sim_backend.model.params import FieldSpec, ParamSet
 
 _SPEC: FieldSpec = {
     "w1_m1_kg": ("kg", "wheel 1: mass of the transversal eccentric", 0.0, False),
@@ -32,32 +32,17 @@ _SPEC: FieldSpec = {
 
 
 @dataclass(frozen=True, slots=True)
-class AxleParams:
+class AxleParams(ParamSet):
     """Wheel 1's constants; the motor defaults are Table 3's (the same motor as wheel 0)."""
+
+    SPEC: ClassVar[FieldSpec] = _SPEC
+    KIND: ClassVar[str] = "axle parameter"
 
     w1_m1_kg: float = 0.25
     w1_a_m: float = 0.025
     w1_M0_n_m: float = 0.341
     w1_k_n_m_s: float = 0.020
     w1_g_m_s2: float = 9.8
-
-    def __post_init__(self) -> None:
-        validate_fields(self, _SPEC)
-
-    @staticmethod
-    def names() -> tuple[str, ...]:
-        """The parameter names."""
-        return tuple(_SPEC)
-
-    @staticmethod
-    def describe(name: str) -> tuple[str, str]:
-        """``(unit, description)`` of one parameter."""
-        unit, desc, _low, _inc = _SPEC[name]
-        return unit, desc
-
-    def with_values(self, values: dict[str, float]) -> AxleParams:
-        """A copy with some values replaced (names checked by the caller)."""
-        return dataclasses.replace(self, **values)
 
 
 class AxleWheel:

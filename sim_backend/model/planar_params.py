@@ -16,14 +16,13 @@ marked ``choice`` in :data:`PLANAR_SPEC`. Reading of the tables:
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import ClassVar
 
 from eccbridge.errors import UsageError
 
-from .params import FieldSpec, Params, validate_fields
+from .params import FieldSpec, Params, ParamSet
 
 # name -> (unit, description, source, lower bound, bound allowed)
 PLANAR_SPEC: dict[str, tuple[str, str, str, float, bool]] = {
@@ -97,14 +96,18 @@ _FIELDS: FieldSpec = {name: (u, d, lo, inc) for name, (u, d, _src, lo, inc) in P
 
 
 @dataclass(frozen=True, slots=True)
-class PlanarParams:
+class PlanarParams(ParamSet):
     """All constants of the planar model in SI units; see :data:`PLANAR_SPEC` for sources.
 
     Body frame: origin O at the centre of the four feet (a rectangle ``foot_dx_m`` by
     ``foot_dy_m``), x along the case (the longitudinal wheel's plane), y across it, z up from the
     floor. ``cx_m``/``cy_m`` put the case's own centre of mass off that centre: the
-    mass-imbalance parameter of the paper's remark at the end of section 3.
+    mass-imbalance parameter of the paper's remark at the end of section 3. Validation and the
+    override API are :class:`~sim_backend.model.params.ParamSet`'s.
     """
+
+    SPEC: ClassVar[FieldSpec] = _FIELDS
+    KIND: ClassVar[str] = "planar parameter"
 
     m_case_kg: float = 0.825
     m1_kg: float = 0.5
@@ -129,7 +132,7 @@ class PlanarParams:
     Ic_kg_m2: float = 0.825 * (0.16**2 + 0.13**2) / 12.0
 
     def __post_init__(self) -> None:
-        validate_fields(self, _FIELDS)
+        ParamSet.__post_init__(self)  # (a slotted dataclass cannot use the bare super())
         if self.h1_m <= self.a1_m or self.h2_m <= self.a2_m:
             raise UsageError(
                 "axle heights must exceed the eccentricities (h1_m > a1_m, h2_m > a2_m)"
@@ -139,27 +142,6 @@ class PlanarParams:
     def total_mass_kg(self) -> float:
         """Case plus both wheels."""
         return self.m_case_kg + self.m1_kg + self.m2_kg
-
-    def with_values(self, **values: float) -> PlanarParams:
-        """A copy with some values replaced; unknown names are a :class:`UsageError`."""
-        for name in values:
-            if name not in PLANAR_SPEC:
-                raise UsageError(f"unknown planar parameter {name!r}")
-        return dataclasses.replace(self, **values)
-
-    def with_overrides(self, items: Iterable[str]) -> PlanarParams:
-        """A copy with ``NAME=VALUE`` strings applied in order."""
-        values: dict[str, float] = {}
-        for item in items:
-            name, sep, text = item.partition("=")
-            name = name.strip()
-            if not sep or name not in PLANAR_SPEC:
-                raise UsageError(f"expected NAME=VALUE with a planar parameter name, got {item!r}")
-            try:
-                values[name] = float(text)
-            except ValueError:
-                raise UsageError(f"parameter {name}: {text.strip()!r} is not a number") from None
-        return self.with_values(**values)
 
     @classmethod
     def from_line(cls, line: Params, m2_kg: float = 0.5, **values: float) -> PlanarParams:
@@ -180,7 +162,3 @@ class PlanarParams:
             k_n_m_s=line.k_n_m_s,
         )
         return base.with_values(**values)
-
-    def as_dict(self) -> dict[str, float]:
-        """The values by name."""
-        return {name: getattr(self, name) for name in PLANAR_SPEC}

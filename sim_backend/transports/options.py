@@ -9,6 +9,11 @@ of that model: for ``planar`` those of :class:`~sim_backend.model.planar_params.
 for ``line`` those of :class:`~sim_backend.model.params.Params` (wheel 0 and the body) and
 :class:`~sim_backend.device.axle.AxleParams` (wheel 1, prefixed ``w1_``). Names such as ``mu``
 belong to both.
+
+Model parameters are numbers from the moment they are read: a URL's query text is parsed once
+into :class:`~sim_backend.model.params.Overrides`, the command line hands its parsed numbers in
+the same object (``overrides=``), and that object goes to the model. A name (option or
+parameter) given twice in one URL is refused.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
-from sim_backend.model.params import Params, read_toml_values
+from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 from sim_backend.transports.link import DeviceCore, SimLink
 
@@ -148,19 +153,25 @@ def from_items(
     *,
     allow_lockstep: bool = True,
     param_file: str | Path | None = None,
+    overrides: Overrides | None = None,
+    where: str = "sim:// URL",
 ) -> SimOptions:
-    """Options from ``(name, text)`` pairs (URL query items or CLI values); later ones win.
+    """Options from ``(name, text)`` pairs (URL query items or CLI values), each name once.
 
-    Model parameters (names of the chosen ``model``) apply on top of the model's defaults and of
-    ``param_file``, a TOML file of ``NAME = number`` lines (``eccbridge sim --params``).
+    Model parameters among ``items`` (names of the chosen ``model``) are parsed once into
+    :class:`Overrides`; ``overrides`` (numbers already, from the command line) come on top of
+    them, and both on top of ``param_file``, a TOML file of ``NAME = number`` lines
+    (``eccbridge sim --params``), and the model's defaults.
     """
-    params: dict[str, str] = {}
+    param_texts: list[tuple[str, str]] = []
     text_of: dict[str, str] = {}
     for name, text in items:
+        if name in text_of or any(name == n for n, _ in param_texts):
+            raise UsageError(f"{where}: {name} given twice")
         if name in OPTIONS and (allow_lockstep or name != "lockstep"):
             text_of[name] = text
         else:
-            params[name] = text  # checked below, against the chosen model's names
+            param_texts.append((name, text))  # checked below, against the chosen model's names
 
     def value(name: str, parse: Callable[[str], _T], default: _T) -> _T:
         if name not in text_of:
@@ -172,12 +183,14 @@ def from_items(
 
     model = value("model", _model, MODELS[0])
     names = model_names(model)
-    for name in params:
+    given = Overrides.parse(param_texts).then(overrides or {})
+    for name in given:
         if name not in names:
             raise UsageError(_unknown(name, model, [*OPTIONS, *names]))
+    params = given
     if param_file is not None:
         from_file = read_toml_values(param_file, names, lambda n: _unknown(n, model, names))
-        params = {**{k: repr(v) for k, v in from_file.items()}, **params}
+        params = from_file.then(given)
     disconnect = value("disconnect_after_s", _float_or_none, None)
     faults = FaultConfig(
         corrupt_rate=value("corrupt_rate", _float, 0.0),
@@ -207,19 +220,12 @@ def _unknown(name: str, model: str, known: Iterable[str]) -> str:
     return f"unknown simulator option {name!r} (model={model}; known: {', '.join(known)})"
 
 
-def _body_model(model: str, texts: dict[str, str]) -> BodyModel:
-    """The chosen model with its parameters (names already checked) from their texts."""
+def _body_model(model: str, values: Overrides) -> BodyModel:
+    """The chosen model with its parameters (names already checked)."""
     if model == "planar":
-        return PlanarModel(PlanarParams().with_overrides(f"{k}={v}" for k, v in texts.items()))
-    params = Params().with_overrides(f"{k}={v}" for k, v in texts.items() if k in Params.names())
-    axle_values: dict[str, float] = {}
-    for k, v in texts.items():
-        if k in AxleParams.names():
-            try:
-                axle_values[k] = float(v)
-            except ValueError:
-                raise UsageError(f"parameter {k}: {v!r} is not a number") from None
-    return LineModel(params, AxleParams().with_values(axle_values))
+        return PlanarModel(PlanarParams().with_overrides(values))
+    params = Params().with_overrides(values.only(Params.names()))
+    return LineModel(params, AxleParams().with_overrides(values.only(AxleParams.names())))
 
 
 def _float_or_none(text: str) -> float | None:

@@ -471,6 +471,14 @@ def load(spec: str) -> Profile:
 # Running on a rig
 
 
+class ProfileAbortedError(EccbridgeError):
+    """The device ended a profile early that the host did not end (watchdog, emergency stop,
+    another client's command), or the device was replaced under the run (a reconnection): the
+    profile cannot go on as planned."""
+
+    exit_code = 3
+
+
 @dataclass
 class _WheelRun:
     segments: tuple[Segment, ...]
@@ -481,6 +489,13 @@ class _WheelRun:
     revolutions: float = 0.0
     completed_revs: float = 0.0
     started_at: float = 0.0
+    start_seq: int | None = None
+    """tel_seq of the latest sample when the segment was started: later ones show it running."""
+    start_t_us: int | None = None
+    """Device time of that sample: an event from before it belongs to the previous segment."""
+    seen_running: bool = False
+    host_ended: bool = False
+    """The host itself ended or replaced the device's profile (its PROFILE_ABORTED is expected)."""
 
 
 @dataclass
@@ -505,16 +520,26 @@ def run_profile(
     Uploads each wheel's first segment, starts them at the same device tick, and switches
     segments as they end; stops both wheels at the end, or after ``duration_s`` if given.
     ``on_progress`` is called about every ``tick_s`` rig seconds. Returns the final progress.
+
+    A segment has ended on the device when ``EVENT(PROFILE_DONE)`` arrives or, since an event
+    can be lost on a noisy line, when telemetry shows the wheel out of profile mode after having
+    seen it in. A profile the device aborted on its own, or a device replaced under the run (a
+    reconnection: the new session has no profile), raises :class:`ProfileAbortedError`; a
+    device that stopped listening or whose model stopped raises the rig's error (``check``).
     """
     info = rig.info
     assert info is not None
     max_points = info.reply.max_profile_points
     cpr = info.reply.counts_per_rev
-    done_events: list[int] = []
+    done_events: list[tuple[int, int]] = []  # (wheel, t_us)
+    aborted: list[tuple[int, int]] = []
+    reconnects = rig.stats.reconnects
 
     def on_event(ev: p.Event) -> None:
         if ev.event == p.EventCode.PROFILE_DONE:
-            done_events.append(ev.wheel)
+            done_events.append((ev.wheel, ev.t_us))
+        elif ev.event == p.EventCode.PROFILE_ABORTED:
+            aborted.append((ev.wheel, ev.t_us))
 
     rig.add_event_listener(on_event)
     runs = {w: _WheelRun(segs) for w, segs in profile.wheels.items() if segs}
@@ -527,16 +552,51 @@ def run_profile(
             return 0
         return int(latest.telemetry.enc0 if wheel == 0 else latest.telemetry.enc1)
 
+    def latest_seq() -> int | None:
+        latest = rig.latest
+        return None if latest is None else int(latest.seq)
+
     def upload(wheel: int) -> None:
         run = runs[wheel]
         seg = run.segments[run.index]
         last = run.index == len(run.segments) - 1
         table = compile_segment(seg, max_points, hold=(not last) or profile.hold)
+        run.host_ended = run.index > 0  # PROFILE_BEGIN ends what the device still runs
         for msg in table.messages(wheel):
             rig.command(msg)
         run.start_count = count(wheel)
         run.device_done = False
+        run.seen_running = False
         run.started_at = rig.clock()
+
+    def start(mask: int) -> None:
+        rig.command(p.ProfileStart(mask))
+        latest = rig.latest
+        for w, run in runs.items():
+            if mask & (1 << w):
+                run.start_seq = None if latest is None else int(latest.seq)
+                run.start_t_us = None if latest is None else int(latest.telemetry.t_us)
+
+    def current(wheel: int, t_us: int) -> _WheelRun | None:
+        """The wheel's run if an event at ``t_us`` is about its current segment."""
+        run = runs.get(wheel)
+        if run is None or run.done:
+            return None
+        if run.start_t_us is not None and ((t_us - run.start_t_us) & 0xFFFF_FFFF) >= 1 << 31:
+            return None  # from before this segment started
+        return run
+
+    def out_of_profile(wheel: int) -> bool:
+        """Telemetry after the start shows the wheel's profile over (its event may be lost)."""
+        run = runs[wheel]
+        latest = rig.latest
+        if latest is None or run.start_seq is None or latest.seq <= run.start_seq:
+            return False
+        mode = latest.telemetry.mode0 if wheel == 0 else latest.telemetry.mode1
+        if mode == p.WheelMode.PROFILE:
+            run.seen_running = True
+            return False
+        return run.seen_running
 
     def advance(wheel: int) -> bool:
         """Next segment for ``wheel``; False when it has none left."""
@@ -556,48 +616,79 @@ def run_profile(
             revs[w] = run.completed_revs + cur
         return ProfileProgress(elapsed, min(1.0, elapsed / expected) if expected else 1.0, revs)
 
+    def check_device() -> None:
+        """Raise when the device no longer runs what the host started."""
+        rig.check()
+        if rig.stats.reconnects != reconnects:
+            raise ProfileAbortedError(
+                f"{rig.port_name} was lost and reopened during the profile, after "
+                f"{rig.clock() - t0:.2f} s; a profile does not resume on a reopened device, so "
+                "the run ends here (the wheels are stopped)"
+            )
+        while aborted:
+            w, t_us = aborted.pop(0)
+            run = current(w, t_us)
+            if run is None or run.host_ended:
+                if run is not None:
+                    run.host_ended = False
+                continue
+            raise ProfileAbortedError(
+                f"the device aborted the profile of wheel {w} after {rig.clock() - t0:.2f} s "
+                "(an emergency stop, its watchdog, or a command from another client)"
+            )
+
     try:
         mask = 0
         for wheel in runs:
             if advance(wheel):
                 mask |= 1 << wheel
-        rig.command(p.ProfileStart(mask))
+        start(mask)
 
         def segment_over() -> bool:
-            if done_events:
+            if done_events or aborted:
                 return True
             for w, run in runs.items():
-                revs = None if run.done else run.segments[run.index].revolutions
+                if run.done:
+                    continue
+                revs = run.segments[run.index].revolutions
                 if revs is not None and abs(count(w) - run.start_count) >= revs * cpr:
+                    return True
+                if out_of_profile(w):
                     return True
             return False
 
         while not all(r.done for r in runs.values()):
             # Wakes at the telemetry frame where a segment's count is reached, not a tick later.
             rig.wait_for(segment_over, tick_s)
-            rig.check()
+            check_device()
             if duration_s is not None and rig.clock() - t0 >= duration_s:
                 break
             while done_events:
-                w = done_events.pop(0)
-                if w in runs and not runs[w].done:
-                    runs[w].device_done = True
+                w, t_us = done_events.pop(0)
+                run = current(w, t_us)
+                if run is not None:
+                    run.device_done = True
             for w, run in runs.items():
                 if run.done:
                     continue
+                if out_of_profile(w):
+                    run.device_done = True
+                    done_events[:] = [e for e in done_events if e[0] != w]  # said the same
                 seg = run.segments[run.index]
                 turned = abs(count(w) - run.start_count) / cpr
                 counted_out = seg.revolutions is not None and turned >= seg.revolutions
                 if counted_out or run.device_done:
                     run.completed_revs += turned
                     if advance(w):
-                        rig.command(p.ProfileStart(1 << w))
+                        start(1 << w)
                     elif not profile.hold:
+                        run.host_ended = True
                         rig.command(p.SetDuty(1 << w, 0.0, 0.0))
             if on_progress is not None:
                 on_progress(progress())
         final = progress()
     finally:
+        rig.remove_event_listener(on_event)
         # Best effort: a lost port must not hide the error that ended the run.
         with contextlib.suppress(EccbridgeError):
             if not profile.hold:

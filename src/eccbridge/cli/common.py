@@ -10,6 +10,7 @@ from typing import Any, ParamSpec, TypeVar
 import click
 
 from eccbridge.errors import EXIT_INTERRUPTED, EccbridgeError, UsageError
+from eccbridge.rig import interrupt
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -22,16 +23,26 @@ def fail(message: str, exit_code: int) -> None:
 
 
 def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
-    """Wrap a command body so that library errors and Ctrl-C end in one line, never a traceback."""
+    """Wrap a command body so that library errors, Ctrl-C and SIGTERM end in one line.
+
+    SIGTERM ends a command as Ctrl-C does (:mod:`eccbridge.rig.interrupt`), with exit code 143.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
-        try:
-            return func(*args, **kwargs)
-        except EccbridgeError as exc:
-            fail(str(exc), exc.exit_code)
-        except KeyboardInterrupt:
-            fail("interrupted", EXIT_INTERRUPTED)
+        with interrupt.handled():
+            try:
+                result = func(*args, **kwargs)
+            except EccbridgeError as exc:
+                fail(str(exc), exc.exit_code)
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, interrupt.Interrupted):
+                    fail(exc.reason, exc.exit_code)
+                fail("interrupted", EXIT_INTERRUPTED)
+            late = interrupt.pending()  # a signal whose exception a finaliser swallowed
+            if late is not None:
+                fail(late.reason, late.exit_code)
+            return result
         raise AssertionError("unreachable")
 
     return wrapper

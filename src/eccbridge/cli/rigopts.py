@@ -7,7 +7,10 @@ from typing import Any, TypeVar
 
 import click
 
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.rig import DEFAULT_BAUD, Rig
+
+_COMMAND_TIMEOUT = "eccbridge.command_timeout_s"
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -22,14 +25,28 @@ def baud_option(func: F) -> F:
     )(func)  # fmt: skip
 
 
+def _keep_command_timeout(ctx: click.Context, _param: click.Parameter, value: Any) -> None:
+    ctx.meta[_COMMAND_TIMEOUT] = value
+
+
 def connect_options(func: F) -> F:
-    """``--connect-timeout`` and ``--reset-wait``."""
+    """``--connect-timeout``, ``--reset-wait`` and ``--command-timeout``.
+
+    ``--command-timeout`` reaches :func:`open_rig` through the click context rather than as a
+    parameter, so that every rig command has it without a change to its signature.
+    """
     func = click.option(
-        "--connect-timeout", "connect_timeout_s", type=click.FloatRange(0.1, 600), default=5.0,
+        "--connect-timeout", "connect_timeout_s", type=FiniteFloat(0.1, 600), default=5.0,
         show_default=True, help="Seconds to keep trying HELLO before giving up.",
     )(func)  # fmt: skip
+    func = click.option(
+        "--command-timeout", type=FiniteFloat(0.001, 60), default=None, expose_value=False,
+        callback=_keep_command_timeout, metavar="S",
+        help="Seconds one try of a command waits for its answer (default: from the measured "
+        "round trip, at least 0.1).",
+    )(func)  # fmt: skip
     return click.option(
-        "--reset-wait", "reset_wait_s", type=click.FloatRange(0, 60), default=None,
+        "--reset-wait", "reset_wait_s", type=FiniteFloat(0, 60), default=None,
         help="Seconds the board stays silent after the port opens (default 1.7 for device paths, "
         "0 for URLs; an EVENT(BOOT) ends it early).",
     )(func)  # fmt: skip
@@ -42,7 +59,10 @@ def open_rig(
     reset_wait_s: float | None,
     **kwargs: Any,
 ) -> Rig:
-    """Open the rig with the command line's settings."""
+    """Open the rig with the command line's settings (``--command-timeout`` included)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(_COMMAND_TIMEOUT) is not None:
+        kwargs.setdefault("command_timeout_s", ctx.meta[_COMMAND_TIMEOUT])
     return Rig.open(
         port, baud, connect_timeout_s=connect_timeout_s, reset_wait_s=reset_wait_s, **kwargs
     )

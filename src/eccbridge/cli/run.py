@@ -3,7 +3,11 @@
 The profile runs on the device (host latency does not shape the motion); the host switches the
 segments of sequences, records every telemetry row to the CSV as it arrives (flushed at least
 every 0.1 s), shows a progress bar on standard error and prints a summary on standard output.
-The wheels are stopped on every way out: the end, an error, Ctrl-C.
+The wheels are stopped on every way out: the end, an error, Ctrl-C, SIGTERM.
+
+A run the device ends on its own (its host watchdog tripped, the simulated model stopped, a
+profile aborted, the port reopened under it) still prints its summary, with an ``ended:`` line,
+and then fails with that error's one line and exit code.
 """
 
 from __future__ import annotations
@@ -21,16 +25,20 @@ from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.values import FiniteFloat
+from eccbridge.errors import EccbridgeError
 from eccbridge.recording import CsvWriter
-from eccbridge.rig import Rig, Sample
+from eccbridge.rig import HostTimeoutError, ModelStoppedError, Rig, Sample
 
 RPM = 60.0 / (2.0 * math.pi)
 
 
 @dataclass
 class RunSummary:
-    """A listener accumulating what the summary reports."""
+    """The run's one listener: it writes the CSV row and accumulates what the summary reports,
+    so that the summary counts exactly the samples the CSV holds."""
 
+    csv: CsvWriter | None = None
     first: Sample | None = None
     last: Sample | None = None
     first_truth: p.GroundTruth | None = None
@@ -38,6 +46,8 @@ class RunSummary:
     rows: int = 0
 
     def __call__(self, sample: Sample) -> None:
+        if self.csv is not None:
+            self.csv(sample)
         if self.first is None:
             self.first = sample
         self.last = sample
@@ -47,8 +57,10 @@ class RunSummary:
             self.last_truth = sample.truth
         self.rows += 1
 
-    def lines(self, rig: Rig, profile: profiles.Profile, csv: CsvWriter | None) -> list[str]:
-        """The summary, one fact per line."""
+    def lines(
+        self, rig: Rig, profile: profiles.Profile, ended: EccbridgeError | None = None
+    ) -> list[str]:
+        """The summary, one fact per line (``ended``: what the device ended the run with)."""
         out = [f"profile: {profile.name} ({profile.inline()})"]
         assert rig.info is not None
         cpr = rig.info.counts_per_rev
@@ -77,16 +89,19 @@ class RunSummary:
         st = rig.stats
         causes = ", ".join(f"{k} {v}" for k, v in sorted(st.dropped.items()))
         out.append(
-            f"frames: {st.frames_ok} received, telemetry {st.telemetry}, "
+            f"frames: {st.frames_ok} received, telemetry {self.rows} recorded, "
             f"telemetry lost {st.telemetry_lost}"
         )
         out.append(
             f"errors: {st.dropped_total} bad frames dropped ({causes}), "
-            f"{st.retransmits} retransmits, {st.host_timeouts} host timeouts, "
-            f"{st.reconnects} reconnects"
+            f"{st.retransmits} retransmits, {st.heartbeats_unanswered} heartbeats unanswered, "
+            f"{st.host_timeouts} host timeouts, {st.reconnects} reconnects"
         )
-        if csv is not None:
-            out.append(f"csv: {csv.path} ({csv.rows} rows)")
+        out.append(f"line: {rig.round_trip.summary()}")
+        if self.csv is not None:
+            out.append(f"csv: {self.csv.path} ({self.csv.rows} rows)")
+        if ended is not None:
+            out.append(f"ended: {ended}")
         return out
 
 
@@ -100,7 +115,7 @@ class RunSummary:
     "(w0=duty:1.0@8s, w0=speed.phase:13.1:3@11rev; see docs/host.md).",
 )
 @click.option(
-    "--duration", "duration_s", type=click.FloatRange(min=0, min_open=True), default=None,
+    "--duration", "duration_s", type=FiniteFloat(0, lo_open=True), default=None,
     help="Stop after S seconds even if the profile goes on.",
 )  # fmt: skip
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -130,20 +145,18 @@ def command(
     """Open, upload, run, record, stop, summarise."""
     profile = profiles.load(profile_spec)
     summary = RunSummary()
-    csv: CsvWriter | None = None
+    ended: EccbridgeError | None = None
     with open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig:
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
-            csv = CsvWriter(csv_path, truth=truth)
+            summary.csv = CsvWriter(csv_path, truth=truth)
         recording = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
                     "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
                     f"reconnect {reconnect}"}  # fmt: skip
             recording = start_recording(rig, save_path, viewer, meta)
-            if csv is not None:
-                rig.add_listener(csv)
             rig.add_listener(summary)
             rig.reset_encoders()  # the wheels hang still: angle 0 is the paper's phi = 0
             rig.set_telemetry(rate_hz, ground_truth=truth)
@@ -163,15 +176,20 @@ def command(
                         bar.update(step)
                         done[0] += step
 
-                profiles.run_profile(rig, profile, duration_s=duration_s, on_progress=on_progress)
-            rig.remove_listener(summary)
+                try:
+                    profiles.run_profile(
+                        rig, profile, duration_s=duration_s, on_progress=on_progress
+                    )
+                except (HostTimeoutError, ModelStoppedError, profiles.ProfileAbortedError) as exc:
+                    ended = exc  # the device ended the run: summary first, then the error
         finally:
-            if csv is not None:
-                rig.remove_listener(csv)
+            rig.remove_listener(summary)
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
-            if csv is not None:
-                csv.close()
-        for line in summary.lines(rig, profile, csv):
+            if summary.csv is not None:
+                summary.csv.close()
+        for line in summary.lines(rig, profile, ended):
             click.echo(line)
         if save_path is not None:
             click.echo(f"recording: {save_path} (open it with: rerun {save_path})")
+    if ended is not None:
+        raise ended

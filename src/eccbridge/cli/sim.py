@@ -18,6 +18,7 @@ from typing import Any
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.values import FINITE, PARAM, overrides_of
 from eccbridge.errors import UsageError
 
 
@@ -74,11 +75,12 @@ def _options(func: Any) -> Any:
     help="Also serve on TCP (host 127.0.0.1 unless given; port 0 picks one).",
 )
 @click.option(
-    "--mu", type=str, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
+    "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
 )
 @click.option(
     "--param",
-    "overrides",
+    "params",
+    type=PARAM,
     multiple=True,
     metavar="NAME=VALUE",
     help="Override one parameter of the --model (repeatable), e.g. --param cy_m=0.01.",
@@ -95,8 +97,8 @@ def _options(func: Any) -> Any:
 @one_line_errors
 def command(
     tcp: str | None,
-    mu: str | None,
-    overrides: tuple[str, ...],
+    mu: float | None,
+    params: tuple[tuple[str, float], ...],
     params_file: Path | None,
     **values: str | None,
 ) -> None:
@@ -109,17 +111,16 @@ def command(
     from sim_backend.transports.server import SimServer
 
     items: list[tuple[str, str]] = [(k, v) for k, v in values.items() if v is not None]
-    for item in overrides:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise UsageError(f"expected NAME=VALUE, got {item!r}")
+    for name, _value in params:
         if name not in MODEL_NAMES:
             raise UsageError(f"unknown parameter {name!r} (known: {', '.join(MODEL_NAMES)})")
-        items.append((name, text.strip()))
-    if mu is not None:
-        items.append(("mu", mu))
-    options = from_items(items, allow_lockstep=False, param_file=params_file)
+    options = from_items(
+        items,
+        allow_lockstep=False,
+        param_file=params_file,
+        overrides=overrides_of(params, mu),
+        where="eccbridge sim",
+    )
     address = _parse_tcp(tcp) if tcp is not None else None
 
     try:

@@ -19,6 +19,7 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
+from eccbridge.cli.values import FINITE, PARAM, POSITIVE, overrides_of
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -34,33 +35,28 @@ CSV_COLUMNS = (
 )
 
 
-def _positive_finite(name: str, value: float) -> float:
-    if not (math.isfinite(value) and value > 0.0):
-        raise UsageError(f"{name} must be a finite number > 0, got {value}")
-    return value
-
-
 @click.command(cls=OneLineCommand)
 @click.option(
     "--duration",
     "duration_s",
-    type=float,
+    type=POSITIVE,
     default=10.0,
     show_default=True,
     metavar="S",
     help="Simulated time in seconds.",
 )
-@click.option("--mu", type=float, default=None, help="Friction coefficient (Table 3: 0.3).")
+@click.option("--mu", type=FINITE, default=None, help="Friction coefficient (Table 3: 0.3).")
 @click.option(
     "--duty",
-    type=float,
+    type=FINITE,
     default=1.0,
     show_default=True,
     help="Motor duty in [-1, 1]; the torque is duty*M0 - k*omega.",
 )
 @click.option(
     "--param",
-    "overrides",
+    "params",
+    type=PARAM,
     multiple=True,
     metavar="NAME=VALUE",
     help="Override one parameter (repeatable), e.g. --param m_kg=1.5.",
@@ -76,7 +72,7 @@ def _positive_finite(name: str, value: float) -> float:
 @click.option(
     "--rate",
     "rate_hz",
-    type=float,
+    type=POSITIVE,
     default=100.0,
     show_default=True,
     metavar="HZ",
@@ -96,7 +92,7 @@ def command(
     duration_s: float,
     mu: float | None,
     duty: float,
-    overrides: tuple[str, ...],
+    params: tuple[tuple[str, float], ...],
     params_file: Path | None,
     rate_hz: float,
     csv_path: str | None,
@@ -111,24 +107,19 @@ def command(
     from sim_backend.model.motor import check_duty
     from sim_backend.model.params import Params
 
-    _positive_finite("--duration", duration_s)
-    _positive_finite("--rate", rate_hz)
     check_duty(duty)
-    items = list(overrides)
-    if mu is not None:
-        items.append(f"mu={mu!r}")
-    params = Params.from_sources(params_file, items)
+    model_params = Params.from_sources(params_file, overrides_of(params, mu))
     if duration_s * rate_hz > 50_000_000:
         raise UsageError("--duration times --rate asks for more than 50 million samples")
 
     from sim_backend.model.line import simulate
 
     meta = {"command": "simulate", "profile": f"duty {duty:g} for {duration_s:g} s",
-            "parameters": ", ".join(f"{k} = {getattr(params, k)!r}" for k in params.__slots__),
+            "parameters": ", ".join(f"{k} = {v!r}" for k, v in model_params.as_dict().items()),
             "rate": f"{rate_hz:g} Hz"}  # fmt: skip
     recording = open_recording(save_path, viewer, meta)
     try:
-        traj = simulate(params, duration_s, duty=duty, rate_hz=rate_hz)
+        traj = simulate(model_params, duration_s, duty=duty, rate_hz=rate_hz)
         if recording is not None:
             recording.log_model(_columns(traj))
     finally:
@@ -151,7 +142,7 @@ def command(
         counts[tr.kind.value] = counts.get(tr.kind.value, 0) + 1
     events = ", ".join(f"{n} {k}" for k, n in sorted(counts.items())) or "none"
     click.echo(
-        f"simulated {duration_s:g} s (mu = {params.mu:g}, duty = {duty:g}): "
+        f"simulated {duration_s:g} s (mu = {model_params.mu:g}, duty = {duty:g}): "
         f"x = {fin.x_m * 1e3:.3f} mm, mean v = {fin.x_m / duration_s * 1e3:.3f} mm/s, "
         f"{revs:.2f} wheel revolutions (mean {revs / duration_s * 60:.1f} rpm), "
         f"stick {traj.stick_share * 100:.1f} % of the time; transitions: {events}",

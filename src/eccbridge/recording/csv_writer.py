@@ -9,6 +9,7 @@ corrupt number.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from pathlib import Path
@@ -39,13 +40,20 @@ class CsvWriter:
         self.truth = truth
         self.flush_s = flush_s
         self.rows = 0
+        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
         try:
             self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
-        except OSError as exc:
+            self._write(",".join(columns) + "\n")
+        except OSError as exc:  # /dev/full, /proc/version: the header is written at once
             raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
-        self._file.write(",".join(columns) + "\n")
         self._last_flush = time.monotonic()
+
+    def _write(self, text: str) -> None:
+        """Write, turning a full or failing file into one clear error (the rig reports it)."""
+        try:
+            self._file.write(text)
+        except OSError as exc:
+            raise UsageError(f"cannot write {self.path}: {exc.strerror or exc}") from None
 
     def __call__(self, sample: Sample) -> None:
         t = sample.telemetry
@@ -57,7 +65,7 @@ class CsvWriter:
         if self.truth:
             g = sample.truth
             row += ",nan,nan,nan" if g is None else f",{_f(g.x_m)},{_f(g.y_m)},{_f(g.theta_rad)}"
-        self._file.write(row + "\n")  # line-buffered: reaches the OS at once
+        self._write(row + "\n")  # line-buffered: reaches the OS at once
         self.rows += 1
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
@@ -67,8 +75,10 @@ class CsvWriter:
     def close(self) -> None:
         """Flush and close (idempotent)."""
         if not self._file.closed:
-            self._file.flush()
-            self._file.close()
+            with contextlib.suppress(OSError):  # already reported by the write that failed
+                self._file.flush()
+            with contextlib.suppress(OSError):
+                self._file.close()
 
     def __enter__(self) -> CsvWriter:
         return self

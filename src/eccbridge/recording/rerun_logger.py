@@ -180,7 +180,10 @@ def open_stream(
         sinks.append(rr.GrpcSink(url))
     if save is not None:
         sinks.append(rr.FileSink(str(save)))
-    rec.set_sinks(*sinks, default_blueprint=bp.default_blueprint())
+    try:
+        rec.set_sinks(*sinks, default_blueprint=bp.default_blueprint())
+    except RuntimeError as exc:  # a full or failing --save file: the header is written at once
+        raise UsageError(f"cannot write {save}: {exc}") from None
     return rec
 
 

@@ -13,13 +13,16 @@
     # the wheels are stopped on the way out, Ctrl-C included
 """
 
-from eccbridge.rig.client import Rig, SampleQueue, describe_nack
+from eccbridge.rig.client import Rig, SampleQueue
 from eccbridge.rig.errors import (
     DeviceRefusedError,
+    HostTimeoutError,
+    ModelStoppedError,
     ProtocolMismatchError,
     RigConnectionError,
     RigTimeoutError,
 )
+from eccbridge.rig.nack import describe_nack
 from eccbridge.rig.ports import (
     DEFAULT_BAUD,
     PORT_HANDLER_GROUP,
@@ -39,6 +42,8 @@ __all__ = [
     "DeviceClock",
     "DeviceInfo",
     "DeviceRefusedError",
+    "HostTimeoutError",
+    "ModelStoppedError",
     "ProtocolMismatchError",
     "Rig",
     "RigConnectionError",

@@ -15,12 +15,23 @@ Threads (all joined by :meth:`Rig.close`, none daemon):
 Time: :meth:`Rig.clock` is the wall clock, except on a lockstep ``sim://`` port where it is the
 device's time; every timeout of this module (acknowledgements, handshake, reset wait, heartbeat)
 is measured with it, so the same code is correct in real time and in lockstep.
+
+Command timeout: unless set, it follows the measured round trip (:class:`~.timing.RoundTrip`,
+RFC 6298's estimator, never below 100 ms), so a radio link or a USB hub with 50 ms each way
+works as a direct cable does.
+
+The device stopping: a device whose host watchdog tripped (``EVENT(HOST_TIMEOUT)`` or the flag on
+a telemetry frame) has stopped the wheels and aborted its profiles, and a simulated device whose
+model stopped (its ground truth carries no contact forces) moves nothing any more; either ends
+the session's work: :meth:`Rig.check` and every wait raise :class:`~.errors.HostTimeoutError` or
+:class:`~.errors.ModelStoppedError` from then on (``stop()`` and closing still work).
 """
 
 from __future__ import annotations
 
 import collections
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -32,12 +43,16 @@ import serial
 
 from eccbridge import protocol as p
 from eccbridge.errors import EccbridgeError, UsageError
+from eccbridge.rig import interrupt
 from eccbridge.rig.errors import (
     DeviceRefusedError,
+    HostTimeoutError,
+    ModelStoppedError,
     ProtocolMismatchError,
     RigConnectionError,
     RigTimeoutError,
 )
+from eccbridge.rig.nack import describe_nack
 from eccbridge.rig.ports import (
     DEFAULT_BAUD,
     READ_TIMEOUT_S,
@@ -47,27 +62,18 @@ from eccbridge.rig.ports import (
     open_port,
 )
 from eccbridge.rig.samples import DeviceInfo, RigStats, Sample, TimeUnwrapper
+from eccbridge.rig.timing import RoundTrip
+
+log = logging.getLogger(__name__)
 
 UNO_RESET_S = 1.7
 """An Uno's bootloader keeps the board silent this long after the port opens (spec §3)."""
 HELLO_INTERVAL_S = 0.25
+DEFAULT_TELEMETRY_HZ = 100
+"""The rate :meth:`Rig.subscribe` starts when telemetry is off."""
 
 SampleListener = Callable[[Sample], None]
 EventListener = Callable[[p.Event], None]
-
-
-def describe_nack(nack: p.Nack) -> str:
-    """A readable reason for a NACK."""
-    try:
-        name = p.MsgType(nack.cmd_type).name
-    except ValueError:
-        name = f"type 0x{nack.cmd_type:02X}"
-    try:
-        err = p.ErrorCode(nack.error).name
-    except ValueError:
-        err = f"error {nack.error}"
-    detail = f" (detail {nack.detail})" if nack.detail else ""
-    return f"device refused {name}: {err}{detail}"
 
 
 @dataclass
@@ -79,6 +85,9 @@ class _Pending:
     answer: p.Ack | p.Nack | p.HelloReply | None = None
     heartbeat: bool = False
     deadline: float = 0.0
+    sent_at: float = 0.0
+    """Rig time of the first try (the round trip is measured on first tries only, Karn)."""
+    tries: int = 0
 
 
 class SampleQueue:
@@ -118,9 +127,12 @@ class SampleQueue:
         self._rig.notify()
 
     def __iter__(self) -> Iterator[Sample]:
+        """The samples until the queue is closed; a lost port or a stopped device raises."""
         while True:
             sample = self.get()
             if sample is None:
+                if not self._closed:
+                    self._rig.check()
                 return
             yield sample
 
@@ -157,16 +169,22 @@ class Rig:
         port_name: str,
         opener: Callable[[], SerialPort],
         *,
-        command_timeout_s: float = 0.1,
+        command_timeout_s: float | None = None,
         retries: int = 3,
         reconnect: bool = False,
         reconnect_timeout_s: float = 10.0,
     ) -> None:
-        if command_timeout_s <= 0 or retries < 0:
-            raise UsageError("command timeout must be > 0 and retries >= 0")
+        if command_timeout_s is not None and not (
+            math.isfinite(command_timeout_s) and command_timeout_s > 0
+        ):
+            raise UsageError(f"command timeout must be a number > 0 s, got {command_timeout_s}")
+        if retries < 0:
+            raise UsageError(f"retries must be >= 0, got {retries}")
+        if not (math.isfinite(reconnect_timeout_s) and reconnect_timeout_s >= 0):
+            raise UsageError(f"reconnect timeout must be >= 0 s, got {reconnect_timeout_s}")
         self.port_name = port_name
         self._opener = opener
-        self.command_timeout_s = command_timeout_s
+        self.round_trip = RoundTrip(fixed_s=command_timeout_s)
         self.retries = retries
         self.reconnect_enabled = reconnect
         self.reconnect_timeout_s = reconnect_timeout_s
@@ -185,8 +203,12 @@ class Rig:
         self._session = False
         self._booted = False
         self._closing = False
+        self._stopping = False  # close() has begun: the device's stop no longer ends waits
+        self._armed = False  # the HELLO_REPLY of this session arrived: the device listens to us
         self._lost: BaseException | None = None
         self._fatal: EccbridgeError | None = None
+        self._device_stop: EccbridgeError | None = None
+        self._cmd_waiting = 0  # commands waiting for the channel: heartbeats give way to them
         self._listeners: tuple[SampleListener, ...] = ()
         self._event_listeners: tuple[EventListener, ...] = ()
         self._decoder = p.StreamDecoder()
@@ -218,7 +240,7 @@ class Rig:
         *,
         connect_timeout_s: float = 5.0,
         reset_wait_s: float | None = None,
-        command_timeout_s: float = 0.1,
+        command_timeout_s: float | None = None,
         retries: int = 3,
         reconnect: bool = False,
         reconnect_timeout_s: float = 10.0,
@@ -231,8 +253,12 @@ class Rig:
         wait early. HELLO is then repeated until ``connect_timeout_s`` (counted from the end of
         the wait). A protocol or schema mismatch raises :class:`ProtocolMismatchError` naming
         both sides' versions. With ``stop_on_open`` the wheels are stopped at once, so a rig left
-        running by an earlier session does not surprise this one.
+        running by an earlier session does not surprise this one. ``command_timeout_s`` None
+        (the default) follows the measured round trip; a number fixes it.
         """
+        for what, value in (("connect timeout", connect_timeout_s), ("reset wait", reset_wait_s)):
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise UsageError(f"{what} must be a number >= 0 s, got {value}")
         if reset_wait_s is None:
             reset_wait_s = 0.0 if is_url(port) else UNO_RESET_S
         return cls.connect(
@@ -255,7 +281,7 @@ class Rig:
         *,
         connect_timeout_s: float = 5.0,
         reset_wait_s: float = 0.0,
-        command_timeout_s: float = 0.1,
+        command_timeout_s: float | None = None,
         retries: int = 3,
         reconnect: bool = False,
         reconnect_timeout_s: float = 10.0,
@@ -296,10 +322,11 @@ class Rig:
         """Reset wait, HELLO until answered, version check. Caller must own the command lock
         or be the only user of the rig."""
         self._session = False
+        self._armed = False
         if reset_wait_s > 0:
             self._wait(lambda: self._booted, reset_wait_s)
         seq = self._next_seq()
-        pending = _Pending(seq, p.MsgType.HELLO)
+        pending = _Pending(seq, p.MsgType.HELLO, sent_at=self._clock())
         key = (seq, int(p.MsgType.HELLO))
         with self._cv:
             self._pendings[key] = pending
@@ -310,6 +337,7 @@ class Rig:
             first = True
             while True:
                 self._write(frame if first else retrans)
+                pending.tries += 1
                 first = False
                 left = deadline - self._clock()
                 if self._wait(
@@ -363,6 +391,11 @@ class Rig:
         """Seconds on the rig's clock: wall time, or device time on a lockstep ``sim://`` port."""
         return self._clock()
 
+    @property
+    def command_timeout_s(self) -> float:
+        """How long one try of a command waits for its answer (fixed, or from the round trip)."""
+        return self.round_trip.timeout_s
+
     def _settle(self) -> None:
         """Mark the waiters whose condition holds, whose deadline passed, or who must give up.
 
@@ -374,6 +407,7 @@ class Rig:
         now = self._clock()
         give_up = self._closing or self._fatal is not None
         give_up = give_up or (self._lost is not None and not self.reconnect_enabled)
+        give_up = give_up or (self._device_stop is not None and not self._stopping)
         for w in self._waiters:
             if not w.done and (give_up or now >= w.deadline or w.pred()):
                 w.done = True
@@ -381,9 +415,12 @@ class Rig:
     def wait_for(self, pred: Callable[[], bool], timeout_s: float) -> bool:
         """Wait until ``pred()`` holds or ``timeout_s`` rig seconds pass; returns ``pred()``.
 
-        Also returns early when the port is lost (without reconnection) or the rig closes.
-        ``pred`` runs on the reader thread too, so it must be quick and take no rig lock.
+        Also returns early when the port is lost (without reconnection), the device stopped
+        (see the module's notes) or the rig closes. ``pred`` runs on the reader thread too, so it
+        must be quick and take no rig lock.
         """
+        if not self._stopping:
+            interrupt.raise_if_pending()
         w = _Waiter(pred, self._clock() + timeout_s)
         with self._cv:
             self._waiters.append(w)
@@ -395,6 +432,8 @@ class Rig:
                     self._cv.wait(wait)
                     if not self._lockstep or not self._reader.is_alive():
                         self._settle()
+                    if not self._stopping:
+                        interrupt.raise_if_pending()
             finally:
                 self._waiters.remove(w)
         return pred()
@@ -430,17 +469,37 @@ class Rig:
         with self._cv:
             self._event_listeners = (*self._event_listeners, listener)
 
+    def remove_event_listener(self, listener: EventListener) -> None:
+        """Stop calling ``listener`` for events (no error if it was not registered)."""
+        with self._cv:
+            self._event_listeners = tuple(x for x in self._event_listeners if x is not listener)
+
     def subscribe(self, maxlen: int = 10_000) -> SampleQueue:
-        """A :class:`SampleQueue` receiving every sample from now on (close it when done)."""
+        """A :class:`SampleQueue` receiving every sample from now on (close it when done).
+
+        Telemetry is off until asked for: when it is off, this starts it at
+        :data:`DEFAULT_TELEMETRY_HZ` (or the device's highest rate if lower) and logs a warning
+        saying so; call :meth:`set_telemetry` first to choose the rate (and ground truth).
+        """
         queue = SampleQueue(self, maxlen)
         self.add_listener(queue)
+        if self._telemetry_cmd is None or self._telemetry_cmd.rate_hz == 0:
+            granted = self.set_telemetry(DEFAULT_TELEMETRY_HZ)
+            log.warning(
+                "subscribe(): telemetry was off; started it at %d Hz "
+                "(call set_telemetry() first to choose the rate)",
+                granted,
+            )
         return queue
 
     def check(self) -> None:
-        """Raise what went wrong in the background: a lost port, a failing listener."""
+        """Raise what went wrong in the background: a lost port, a device that stopped (its
+        host watchdog tripped, its model stopped), a failing listener."""
         if self._fatal is not None:
             raise self._fatal
         self._raise_if_lost()
+        if self._device_stop is not None:
+            raise self._device_stop
         if self.listener_error is not None:
             err = self.listener_error
             if isinstance(err, EccbridgeError):
@@ -457,6 +516,11 @@ class Rig:
     def connected(self) -> bool:
         """Whether the port is open and a session is established."""
         return self._lost is None and self._session and not self._closing
+
+    @property
+    def device_stopped(self) -> EccbridgeError | None:
+        """Why the device stopped doing what the host asked (watchdog, model), or None."""
+        return self._device_stop
 
     # ------------------------------------------------------------------ commands
 
@@ -479,24 +543,35 @@ class Rig:
         """Send a command and wait for its ACK (stop and wait, retries with ``RETRANSMIT``).
 
         Raises :class:`DeviceRefusedError` on a NACK, :class:`RigTimeoutError` when every try
-        went unanswered, :class:`RigConnectionError` when the port is lost.
+        went unanswered, :class:`RigConnectionError` when the port is lost. ``STOP`` and
+        ``ESTOP`` are sent even after the device stopped on its own (see the module's notes).
         """
         if isinstance(msg, p.Estop):
             return self._exchange(msg, timeout_s)
-        self.check()
-        wait_s = 2.0 + (self.reconnect_timeout_s if self.reconnect_enabled else 0.0)
+        check = self._raise_if_lost if isinstance(msg, p.Stop) else self.check
+        check()
+        one_exchange = self.command_timeout_s * (self.retries + 1)
+        wait_s = max(2.0, 2 * one_exchange)
+        wait_s += self.reconnect_timeout_s if self.reconnect_enabled else 0.0
         deadline = time.monotonic() + wait_s
-        acquired = self._cmd_lock.acquire(blocking=False)
-        while not acquired and time.monotonic() < deadline:
-            # A heartbeat holds the lock until its ACK, which on a lockstep port needs time to
-            # pass: wait on the rig (which lets it pass) rather than on the bare lock.
-            self._wait(lambda: not self._cmd_lock.locked(), self.command_timeout_s)
-            self.check()
+        with self._cv:
+            self._cmd_waiting += 1
+        try:
             acquired = self._cmd_lock.acquire(blocking=False)
+            while not acquired and time.monotonic() < deadline:
+                # A heartbeat holds the lock until its ACK, which on a lockstep port needs time
+                # to pass: wait on the rig (which lets it pass) rather than on the bare lock. No
+                # new heartbeat starts while a command waits (a command feeds the watchdog too).
+                self._wait(lambda: not self._cmd_lock.locked(), self.command_timeout_s)
+                check()
+                acquired = self._cmd_lock.acquire(blocking=False)
+        finally:
+            with self._cv:
+                self._cmd_waiting -= 1
         if not acquired:
             raise RigTimeoutError(f"{self.port_name}: command channel busy for {wait_s:g} s")
         try:
-            self.check()
+            check()
             ack = self._exchange(msg, timeout_s)
         finally:
             self._cmd_lock.release()
@@ -516,6 +591,9 @@ class Rig:
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.stats.retransmits += 1
+                else:
+                    pending.sent_at = self._clock()
+                pending.tries += 1
                 self._write(p.encode(msg, seq, p.HeaderFlag.RETRANSMIT if attempt else 0))
                 answered = self._wait(
                     lambda: pending.answer is not None or self._lost is not None, timeout
@@ -535,7 +613,7 @@ class Rig:
                 f"of {timeout * 1000:.0f} ms"
             )
         if isinstance(answer, p.Nack):
-            raise DeviceRefusedError(describe_nack(answer), answer.error)
+            raise DeviceRefusedError(describe_nack(answer, msg), answer.error)
         assert isinstance(answer, p.Ack)
         return answer
 
@@ -624,9 +702,9 @@ class Rig:
         try:
             self._wait(lambda: bool(got) or self._lost is not None, timeout_s)
         finally:
-            with self._cv:
-                self._event_listeners = tuple(x for x in self._event_listeners if x is not listener)
-        self.check()
+            self.remove_event_listener(listener)
+        if not got:
+            self.check()
         return got[0] if got else None
 
     # ------------------------------------------------------------------ reader
@@ -685,13 +763,20 @@ class Rig:
                 return
             self._hb = None
             self._pendings.pop((hb.seq, hb.type), None)
+            if hb.answer is None:
+                self.stats.heartbeats_unanswered += 1
             self._cmd_lock.release()
 
     def _heartbeat(self) -> None:
         """Send HEARTBEAT when the link has been quiet for a fifth of the device's watchdog.
 
         It takes the command lock without blocking (stop and wait holds: a command in flight
-        feeds the watchdog by itself) and gives it back when the ACK arrives or times out.
+        feeds the watchdog by itself) and gives it back when the ACK arrives or after one
+        command timeout: a lost heartbeat is not retried as a command is but replaced by the
+        next one, so that one lost frame cannot keep the channel closed for most of the
+        watchdog's time (on main it held it for all four tries: 0.4 s + 0.1 s of quiet = the
+        500 ms watchdog, and one corrupted heartbeat stopped the rig). It never starts while a
+        command waits for the channel.
         """
         if not self._session or self._lost is not None:
             return
@@ -701,11 +786,13 @@ class Rig:
             if now >= hb.deadline:
                 self._end_heartbeat()
             return
-        if now - self._last_tx < self._hb_interval_s or not self._cmd_lock.acquire(blocking=False):
+        if now - self._last_tx < self._hb_interval_s or self._cmd_waiting:
+            return
+        if not self._cmd_lock.acquire(blocking=False):
             return
         seq = self._next_seq()
-        hb = _Pending(seq, int(p.MsgType.HEARTBEAT), heartbeat=True)
-        hb.deadline = now + self.command_timeout_s * (self.retries + 1)
+        hb = _Pending(seq, int(p.MsgType.HEARTBEAT), heartbeat=True, sent_at=now, tries=1)
+        hb.deadline = now + self.command_timeout_s
         with self._cv:
             self._pendings[(seq, hb.type)] = hb
             self._hb = hb
@@ -718,8 +805,12 @@ class Rig:
     def _dispatch(self, frame: p.Frame) -> None:
         msg = frame.msg
         if isinstance(msg, p.Telemetry):
+            if self._armed and msg.flags & p.TelemetryFlag.HOST_TIMEOUT:
+                self._stopped_listening()
             self._on_telemetry(msg)
         elif isinstance(msg, p.GroundTruth):
+            if self._armed and not math.isfinite(msg.normal_n):
+                self._model_stopped()
             held = self._held
             if held is not None and held.telemetry.t_us == msg.t_us:
                 self._held = None
@@ -737,6 +828,10 @@ class Rig:
             if pending is None or pending.answer is not None:
                 return
             pending.answer = msg
+            if pending.tries == 1:
+                self.round_trip.add(self._clock() - pending.sent_at)
+            if isinstance(msg, p.HelloReply):
+                self._armed = True  # frames from here on were sent after our HELLO arrived
             if pending.heartbeat:
                 self._end_heartbeat()
             self._settle()
@@ -778,6 +873,8 @@ class Rig:
             self._unwrap.reset()
         elif ev.event == p.EventCode.HOST_TIMEOUT:
             self.stats.host_timeouts += 1
+            if self._armed:
+                self._stopped_listening()
         for listener in self._event_listeners:
             try:
                 listener(ev)
@@ -785,6 +882,42 @@ class Rig:
                 self.stats.listener_errors += 1
                 if self.listener_error is None:
                     self.listener_error = exc
+
+    def _stopped_listening(self) -> None:
+        """The device's host watchdog tripped during this session: it stopped the wheels."""
+        if self._device_stop is not None:
+            return
+        latest = self.latest
+        at = f" at device time {latest.t_s:.3f} s" if latest is not None else ""
+        wd = self.info.reply.watchdog_ms if self.info is not None else 0
+        self._set_device_stop(
+            HostTimeoutError(
+                f"{self.port_name}: the device stopped listening{at}: its host watchdog tripped "
+                f"(no valid frame from the host for {wd} ms), so it stopped the wheels and "
+                f"aborted any profile ({self.stats.heartbeats_unanswered} heartbeats went "
+                "unanswered before)"
+            )
+        )
+
+    def _model_stopped(self) -> None:
+        """A simulated device's model stopped: its ground truth has no contact forces."""
+        if self._device_stop is not None:
+            return
+        latest = self.latest
+        at = f" at device time {latest.t_s:.3f} s" if latest is not None else ""
+        self._set_device_stop(
+            ModelStoppedError(
+                f"{self.port_name}: the simulated model stopped{at} (its ground truth has no "
+                "contact forces: a lifted foot, a singular system or the step budget; the "
+                "simulator's log says which); nothing moves any more"
+            )
+        )
+
+    def _set_device_stop(self, err: EccbridgeError) -> None:
+        with self._cv:
+            self._device_stop = err
+            self._settle()
+            self._cv.notify_all()
 
     # ------------------------------------------------------------------ reconnection
 
@@ -823,6 +956,7 @@ class Rig:
             with self._cv:
                 self._cv.wait(0.25)
         self._session = False
+        self._armed = False
         self._decoder.reset()
         self._held = None
         self._last_tel_seq = None
@@ -864,6 +998,7 @@ class Rig:
         """
         if self._closing:
             return
+        self._stopping = True
         if stop and self._session and self._lost is None:
             try:
                 self.command(p.Stop())

@@ -13,6 +13,18 @@ class RigTimeoutError(RigConnectionError):
     """The device did not answer in time (no handshake reply, no acknowledgement)."""
 
 
+class HostTimeoutError(RigConnectionError):
+    """The device's host watchdog tripped: it heard nothing valid from the host for too long,
+    stopped the wheels and aborted its profiles, so the work under way cannot go on."""
+
+
+class ModelStoppedError(EccbridgeError):
+    """A simulated device's physical model stopped (lift-off, a singular system, its step
+    budget): the body no longer moves, so the work under way cannot go on."""
+
+    exit_code = 6
+
+
 class ProtocolMismatchError(EccbridgeError):
     """Host and device speak different protocol versions or message schemas."""
 

@@ -110,6 +110,7 @@ class RigStats:
     retransmits: int = 0
     commands: int = 0
     heartbeats: int = 0
+    heartbeats_unanswered: int = 0
     events: int = 0
     host_timeouts: int = 0
     reconnects: int = 0
