@@ -13,6 +13,7 @@
     # the wheels are stopped on the way out, Ctrl-C included
 """
 
+from eccbridge.rig import interrupt
 from eccbridge.rig.client import Rig, SampleQueue
 from eccbridge.rig.errors import (
     DeviceRefusedError,
@@ -54,6 +55,7 @@ __all__ = [
     "SerialPort",
     "TimeUnwrapper",
     "describe_nack",
+    "interrupt",
     "device_clock",
     "is_url",
     "open_port",

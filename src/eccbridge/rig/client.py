@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import inspect
 import logging
 import math
 import threading
@@ -74,6 +75,11 @@ DEFAULT_TELEMETRY_HZ = 100
 
 SampleListener = Callable[[Sample], None]
 EventListener = Callable[[p.Event], None]
+
+
+def _same(a: object, b: object) -> bool:
+    """The same listener: the same object, or the same bound method fetched twice."""
+    return a is b or (inspect.ismethod(a) and inspect.ismethod(b) and a == b)
 
 
 @dataclass
@@ -150,6 +156,9 @@ class _Waiter:
     pred: Callable[[], bool]
     deadline: float
     done: bool = False
+    exchange: bool = False
+    """Part of a command's exchange: a device that stopped does not end it (STOP must get
+    through, and on a lockstep port the answer needs the wait to let device time pass)."""
 
 
 class Rig:
@@ -324,7 +333,7 @@ class Rig:
         self._session = False
         self._armed = False
         if reset_wait_s > 0:
-            self._wait(lambda: self._booted, reset_wait_s)
+            self._wait(lambda: self._booted, reset_wait_s, exchange=True)
         seq = self._next_seq()
         pending = _Pending(seq, p.MsgType.HELLO, sent_at=self._clock())
         key = (seq, int(p.MsgType.HELLO))
@@ -341,7 +350,9 @@ class Rig:
                 first = False
                 left = deadline - self._clock()
                 if self._wait(
-                    lambda: pending.answer is not None, min(HELLO_INTERVAL_S, max(left, 0.0))
+                    lambda: pending.answer is not None,
+                    min(HELLO_INTERVAL_S, max(left, 0.0)),
+                    exchange=True,
                 ):
                     break
                 self._raise_if_lost()
@@ -407,9 +418,10 @@ class Rig:
         now = self._clock()
         give_up = self._closing or self._fatal is not None
         give_up = give_up or (self._lost is not None and not self.reconnect_enabled)
-        give_up = give_up or (self._device_stop is not None and not self._stopping)
+        device_gone = self._device_stop is not None and not self._stopping
         for w in self._waiters:
-            if not w.done and (give_up or now >= w.deadline or w.pred()):
+            stop = give_up or (device_gone and not w.exchange)
+            if not w.done and (stop or now >= w.deadline or w.pred()):
                 w.done = True
 
     def wait_for(self, pred: Callable[[], bool], timeout_s: float) -> bool:
@@ -419,9 +431,12 @@ class Rig:
         (see the module's notes) or the rig closes. ``pred`` runs on the reader thread too, so it
         must be quick and take no rig lock.
         """
+        return self._wait(pred, timeout_s)
+
+    def _wait(self, pred: Callable[[], bool], timeout_s: float, exchange: bool = False) -> bool:
         if not self._stopping:
             interrupt.raise_if_pending()
-        w = _Waiter(pred, self._clock() + timeout_s)
+        w = _Waiter(pred, self._clock() + timeout_s, exchange=exchange)
         with self._cv:
             self._waiters.append(w)
             try:
@@ -437,8 +452,6 @@ class Rig:
             finally:
                 self._waiters.remove(w)
         return pred()
-
-    _wait = wait_for
 
     def sleep(self, seconds: float) -> None:
         """Let ``seconds`` pass on the rig's clock (the wheels keep their commands meanwhile).
@@ -460,9 +473,10 @@ class Rig:
             self._listeners = (*self._listeners, listener)
 
     def remove_listener(self, listener: SampleListener) -> None:
-        """Stop calling ``listener`` (no error if it was not registered)."""
+        """Stop calling ``listener`` (no error if it was not registered; a bound method given
+        again, ``rig.remove_listener(obj.method)``, is the same listener)."""
         with self._cv:
-            self._listeners = tuple(x for x in self._listeners if x is not listener)
+            self._listeners = tuple(x for x in self._listeners if not _same(x, listener))
 
     def add_event_listener(self, listener: EventListener) -> None:
         """Call ``listener(event)`` on the reader thread for every ``EVENT`` frame."""
@@ -472,7 +486,7 @@ class Rig:
     def remove_event_listener(self, listener: EventListener) -> None:
         """Stop calling ``listener`` for events (no error if it was not registered)."""
         with self._cv:
-            self._event_listeners = tuple(x for x in self._event_listeners if x is not listener)
+            self._event_listeners = tuple(x for x in self._event_listeners if not _same(x, listener))
 
     def subscribe(self, maxlen: int = 10_000) -> SampleQueue:
         """A :class:`SampleQueue` receiving every sample from now on (close it when done).
@@ -562,7 +576,9 @@ class Rig:
                 # A heartbeat holds the lock until its ACK, which on a lockstep port needs time
                 # to pass: wait on the rig (which lets it pass) rather than on the bare lock. No
                 # new heartbeat starts while a command waits (a command feeds the watchdog too).
-                self._wait(lambda: not self._cmd_lock.locked(), self.command_timeout_s)
+                self._wait(
+                    lambda: not self._cmd_lock.locked(), self.command_timeout_s, exchange=True
+                )
                 check()
                 acquired = self._cmd_lock.acquire(blocking=False)
         finally:
@@ -596,7 +612,9 @@ class Rig:
                 pending.tries += 1
                 self._write(p.encode(msg, seq, p.HeaderFlag.RETRANSMIT if attempt else 0))
                 answered = self._wait(
-                    lambda: pending.answer is not None or self._lost is not None, timeout
+                    lambda: pending.answer is not None or self._lost is not None,
+                    timeout,
+                    exchange=True,
                 )
                 if answered:
                     break

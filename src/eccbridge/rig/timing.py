@@ -3,7 +3,7 @@
 A fixed 100 ms timeout fails on any line slower than that: at 50 ms of latency each way (a radio
 link, a chain of USB hubs) every command timed out and was retransmitted until the channel gave
 up. The client measures the round trip of every exchange answered at its first try (Karn's rule:
-a retransmitted one is ambiguous) and waits ``srtt + 4 * rttvar`` for each try, never less than
+a retransmitted one is ambiguous) and waits ``srtt + max(4 * rttvar, srtt / 2)`` for each try, never less than
 :data:`MIN_TIMEOUT_S` (what a direct cable at 115200 baud always met) nor more than
 :data:`MAX_TIMEOUT_S`. Before the first measurement it waits :data:`INITIAL_TIMEOUT_S`, long
 enough for the handshake on a slow line (HELLO is repeated every 0.25 s meanwhile).
@@ -16,6 +16,8 @@ import math
 MIN_TIMEOUT_S = 0.1
 MAX_TIMEOUT_S = 5.0
 INITIAL_TIMEOUT_S = 1.0
+MARGIN = 0.5
+"""At least this fraction of the round trip is added (a steady line has rttvar near 0)."""
 ALPHA = 1 / 8
 BETA = 1 / 4
 
@@ -53,7 +55,8 @@ class RoundTrip:
             return self.fixed_s
         if self.srtt_s is None:
             return INITIAL_TIMEOUT_S
-        return min(MAX_TIMEOUT_S, max(MIN_TIMEOUT_S, self.srtt_s + 4 * self.rttvar_s))
+        margin = max(4 * self.rttvar_s, MARGIN * self.srtt_s)
+        return min(MAX_TIMEOUT_S, max(MIN_TIMEOUT_S, self.srtt_s + margin))
 
     def summary(self) -> str:
         """``round trip 12.3 ms (max 40.1 ms), timeout 100 ms``."""
