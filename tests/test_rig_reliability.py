@@ -221,7 +221,9 @@ def test_a_nack_names_the_field_its_value_and_the_range() -> None:
             rig.set_speed(s0=99.0)
         assert "E_OUT_OF_RANGE" in str(info.value)
         assert "speed0_rad_s = 99 rad/s is outside the allowed [-40, 40] rad/s" in str(info.value)
-        with pytest.raises(DeviceRefusedError, match=r"duty1 = -3 is outside the allowed \[-1, 1\]"):
+        with pytest.raises(
+            DeviceRefusedError, match=r"duty1 = -3 is outside the allowed \[-1, 1\]"
+        ):
             rig.set_duty(d1=-3.0)
         with pytest.raises(DeviceRefusedError, match="timeout_ms = 20 ms is outside .*50..10000"):
             rig.set_watchdog(20)

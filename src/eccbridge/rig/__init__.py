@@ -55,8 +55,8 @@ __all__ = [
     "SerialPort",
     "TimeUnwrapper",
     "describe_nack",
-    "interrupt",
     "device_clock",
+    "interrupt",
     "is_url",
     "open_port",
 ]

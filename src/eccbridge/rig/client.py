@@ -31,11 +31,11 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import inspect
 import logging
 import math
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from types import TracebackType
@@ -79,7 +79,8 @@ EventListener = Callable[[p.Event], None]
 
 def _same(a: object, b: object) -> bool:
     """The same listener: the same object, or the same bound method fetched twice."""
-    return a is b or (inspect.ismethod(a) and inspect.ismethod(b) and a == b)
+    bound = (types.MethodType, types.BuiltinMethodType)
+    return a is b or (isinstance(a, bound) and isinstance(b, bound) and a == b)
 
 
 @dataclass
@@ -486,7 +487,9 @@ class Rig:
     def remove_event_listener(self, listener: EventListener) -> None:
         """Stop calling ``listener`` for events (no error if it was not registered)."""
         with self._cv:
-            self._event_listeners = tuple(x for x in self._event_listeners if not _same(x, listener))
+            self._event_listeners = tuple(
+                x for x in self._event_listeners if not _same(x, listener)
+            )
 
     def subscribe(self, maxlen: int = 10_000) -> SampleQueue:
         """A :class:`SampleQueue` receiving every sample from now on (close it when done).
