@@ -225,7 +225,9 @@ def test_a_nack_names_the_field_its_value_and_the_range() -> None:
             DeviceRefusedError, match=r"duty1 = -3 is outside the allowed \[-1, 1\]"
         ):
             rig.set_duty(d1=-3.0)
-        with pytest.raises(DeviceRefusedError, match="timeout_ms = 20 ms is outside .*50..10000"):
+        with pytest.raises(
+            DeviceRefusedError, match=r"timeout_ms = 20 ms is outside .*50\.\.10000"
+        ):
             rig.set_watchdog(20)
 
 

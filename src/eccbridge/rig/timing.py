@@ -3,9 +3,9 @@
 A fixed 100 ms timeout fails on any line slower than that: at 50 ms of latency each way (a radio
 link, a chain of USB hubs) every command timed out and was retransmitted until the channel gave
 up. The client measures the round trip of every exchange answered at its first try (Karn's rule:
-a retransmitted one is ambiguous) and waits ``srtt + max(4 * rttvar, srtt / 2)`` for each try, never less than
-:data:`MIN_TIMEOUT_S` (what a direct cable at 115200 baud always met) nor more than
-:data:`MAX_TIMEOUT_S`. Before the first measurement it waits :data:`INITIAL_TIMEOUT_S`, long
+a retransmitted one is ambiguous) and waits ``srtt + max(4 * rttvar, srtt / 2)`` for each try,
+never less than :data:`MIN_TIMEOUT_S` (what a direct cable at 115200 baud always met) nor more
+than :data:`MAX_TIMEOUT_S`. Before the first measurement it waits :data:`INITIAL_TIMEOUT_S`, long
 enough for the handshake on a slow line (HELLO is repeated every 0.25 s meanwhile).
 """
 
