@@ -75,6 +75,12 @@ SQUARE_EDGE = 0.01
 """Fraction of a square wave's period spent on each edge (the table interpolates linearly)."""
 REV_CAP_FACTOR = 3.0
 """Device-side cap of a revolution-counted segment, in multiples of its expected duration."""
+MAX_DURATION_S = 1e6
+"""Longest segment (about 11.6 days; also bounds rise/hold/fall and a revolution count's cap):
+longer is a typing mistake, and 1e300 cannot even be encoded as the wire's f32."""
+MAX_REVOLUTIONS = 1e6
+MIN_PERIOD_S = 0.02
+"""Shortest sine or square period: 20 control ticks at 1 kHz, so the table is still a wave."""
 NOMINAL_SPEED_AT_FULL_DUTY = 12.8
 """rad/s a wheel turns on average at |duty| 1 (the model's mean, 122 rpm): only used to size the
 safety cap of duty segments counted in revolutions."""
@@ -103,18 +109,31 @@ class Segment:
             if self.duration_s is not None or self.revolutions is not None:
                 raise UsageError(f"{where}: its duration is rise_s + hold_s + fall_s")
             for name in ("rise_s", "hold_s", "fall_s"):
-                if self.params[name] < 0:
-                    raise UsageError(f"{where}: {name} must be >= 0, got {self.params[name]:g}")
+                if not 0 <= self.params[name] <= MAX_DURATION_S:
+                    raise UsageError(
+                        f"{where}: {name} must be in [0, {MAX_DURATION_S:g}] s, "
+                        f"got {self.params[name]:g}"
+                    )
             if self.length_s is None or self.length_s <= 0:
                 raise UsageError(f"{where}: rise_s + hold_s + fall_s must be > 0")
         elif (self.duration_s is None) == (self.revolutions is None):
             raise UsageError(f"{where}: give exactly one of duration_s and revolutions")
-        if self.duration_s is not None and not self.duration_s > 0:
-            raise UsageError(f"{where}: duration must be > 0 s, got {self.duration_s:g}")
-        if self.revolutions is not None and not self.revolutions > 0:
-            raise UsageError(f"{where}: revolutions must be > 0, got {self.revolutions:g}")
-        if self.kind in ("sine", "square") and not self.params["period_s"] > 0:
-            raise UsageError(f"{where}: period_s must be > 0, got {self.params['period_s']:g}")
+        if self.duration_s is not None and not 0 < self.duration_s <= MAX_DURATION_S:
+            raise UsageError(
+                f"{where}: duration must be in (0, {MAX_DURATION_S:g}] s, got {self.duration_s:g}"
+            )
+        if self.revolutions is not None and not 0 < self.revolutions <= MAX_REVOLUTIONS:
+            raise UsageError(
+                f"{where}: revolutions must be in (0, {MAX_REVOLUTIONS:g}], "
+                f"got {self.revolutions:g}"
+            )
+        if self.kind in ("sine", "square"):
+            period = self.params["period_s"]
+            if not MIN_PERIOD_S <= period <= MAX_DURATION_S:
+                raise UsageError(
+                    f"{where}: period_s must be in [{MIN_PERIOD_S:g}, {MAX_DURATION_S:g}] s "
+                    f"(the device's control tick is 1 ms), got {period:g}"
+                )
         if self.kind == "phase":
             n = self.params["points"]
             if n != int(n) or not 2 <= n <= 255:
@@ -385,6 +404,8 @@ def load_toml(path: Path) -> Profile:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"cannot read profile {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"profile {path} is not a text file (UTF-8 TOML)") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

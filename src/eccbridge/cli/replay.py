@@ -83,6 +83,8 @@ def _is_float(text: str) -> bool:
 @one_line_errors
 def command(csv_path: Path, counts_per_rev: int, save_path: Path | None, viewer: bool) -> None:
     """Read the header (the kind), then the rows in batches, and log them as columns."""
+    if csv_path.exists() and not csv_path.is_file():  # /dev/full reads NUL bytes for ever
+        raise UsageError(f"cannot read {csv_path}: not a regular file")
     try:
         fh = csv_path.open(newline="", encoding="ascii")
     except OSError as exc:

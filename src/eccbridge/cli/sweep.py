@@ -85,6 +85,10 @@ def command(
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
+    try:  # before the runs, which may take minutes: a bad --out fails at once
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out_dir}: {exc.strerror or exc}") from None
     cases = grid(
         _floats(mus, "mu"),
         _floats(duties, "duty"),
@@ -107,6 +111,9 @@ def command(
             done[0] = n
 
         results = run_grid(cases, workers, on_progress)
-    csv_path, _md, svg_path = write_outputs(results, out_dir)
+    try:
+        csv_path, _md, svg_path = write_outputs(results, out_dir)
+    except OSError as exc:
+        raise UsageError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
     bad = sum(r.status != "ok" for r in results)
     click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)

@@ -29,6 +29,10 @@ from sim_backend.model.planar_params import PlanarParams
 WHEELS = ("long", "trans")
 TAU = 2.0 * math.pi
 RPM = 60.0 / TAU
+MAX_RUN_S = 60.0
+"""Simulated seconds a case may take to turn its revolutions (a still wheel never does)."""
+MAX_REVS = 1000.0
+"""More revolutions than any case turns within :data:`MAX_RUN_S` (about 125 rpm)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,8 +75,8 @@ def grid(
     for d in duties_l:
         if not (math.isfinite(d) and 0.0 < abs(d) <= 1.0):
             raise UsageError(f"duty must be in [-1, 1] and not 0, got {d}")
-    if not (math.isfinite(revs) and revs > 0.0):
-        raise UsageError(f"revs must be > 0, got {revs}")
+    if not (math.isfinite(revs) and 0.0 < revs <= MAX_REVS):
+        raise UsageError(f"revs must be in (0, {MAX_REVS:g}], got {revs}")
     return [SweepCase(mu, d, w, revs) for w in wheels_l for d in duties_l for mu in mus_l]
 
 
@@ -86,12 +90,14 @@ def run_case(case: SweepCase) -> SweepResult:
     try:
         while True:
             phi = st.phi1_rad if case.wheel == "long" else st.phi2_rad
-            if abs(phi) >= target or st.t_s > 60.0:
+            if abs(phi) >= target or st.t_s > MAX_RUN_S:
                 break
             st = rig.advance(0.005, d1, d2)
     except ModelError as exc:
         status = str(exc)
         st = rig.state
+    if status == "ok" and st.t_s > MAX_RUN_S:
+        status = f"not {case.revs:g} revolutions within {MAX_RUN_S:g} s"
     phi = abs(st.phi1_rad if case.wheel == "long" else st.phi2_rad)
     return SweepResult(
         case,
