@@ -7,6 +7,7 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
+from eccbridge import profiles
 from eccbridge.cli import main
 from eccbridge.recording import BASE_COLUMNS, TRUTH_COLUMNS
 
@@ -84,3 +85,38 @@ def test_unwritable_csv_is_one_line_exit_2(tmp_path: Path) -> None:
         code, _, err = invoke(*args)
         assert code == 2, (args, err)
         assert err.startswith(f"eccbridge: error: cannot write {bad}") and err.count("\n") == 1
+
+
+def test_run_ends_non_zero_with_a_summary_line_when_the_model_stops(tmp_path: Path) -> None:
+    # On main: exit 0 and a normal-looking summary; the only sign a bare stderr line.
+    out = tmp_path / "stop.csv"
+    result = CliRunner().invoke(
+        main,
+        ["run", "--port", "sim://?lockstep=1", "--profile", "w0=speed:13@3s;w1=speed:-13@3s",
+         "--csv", str(out), "--no-progress"],
+    )  # fmt: skip
+    assert result.exit_code == 6, result.output
+    assert "ended: sim://?lockstep=1: the simulated model stopped at device time" in result.stdout
+    assert (
+        result.stderr.strip()
+        .splitlines()[-1]
+        .startswith("eccbridge: error: sim://?lockstep=1: the simulated model stopped")
+    )
+    rows = out.read_text().splitlines()
+    assert f"telemetry {len(rows) - 1} recorded" in result.stdout
+
+
+def test_run_counts_the_telemetry_it_recorded_not_what_came_before() -> None:
+    from eccbridge.cli.run import RunSummary
+    from eccbridge.rig import Rig
+
+    with Rig.open("sim://?lockstep=1") as rig:
+        rig.set_telemetry(100)
+        rig.sleep(0.5)  # telemetry before the run's listener (a reused port) ...
+        summary = RunSummary()
+        rig.add_listener(summary)
+        rig.sleep(0.5)
+        rig.remove_listener(summary)
+        lines = summary.lines(rig, profiles.parse_inline("w0=duty:0.5@1s"))
+    assert rig.stats.telemetry > summary.rows + 20
+    assert f"telemetry {summary.rows} recorded" in "\n".join(lines)

@@ -83,3 +83,35 @@ def test_lost_port_leaves_a_valid_recording(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     n = _same_samples(csv_path, rrd)
     assert n > 50  # 76 Hz (the ground-truth cap at 115200 baud) for the 1 s before the pull
+
+
+def test_sigterm_ends_a_run_as_cleanly_as_ctrl_c(tmp_path: Path) -> None:
+    # On main SIGTERM killed the host at once: nothing printed, the motors left running, the
+    # recording without its footer (rerun rrd verify failed).
+    csv_path, rrd = tmp_path / "t.csv", tmp_path / "t.rrd"
+    env = {**os.environ, "RERUN_STRICT": "1"}
+    proc = subprocess.Popen(
+        [ECCBRIDGE, "run", "--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress",
+         "--csv", str(csv_path), "--save", str(rrd)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30  # a guard against a hang, not an assertion on speed
+        while time.monotonic() < deadline and proc.poll() is None:
+            if csv_path.exists() and csv_path.read_text().count("\n") > 30:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 143, err
+    assert err.strip() == "eccbridge: error: terminated (SIGTERM)"
+    res = rb.verify(rrd)
+    assert res.returncode == 0, res.stderr
+    _same_samples(csv_path, rrd)
+    rows = csv_path.read_text().splitlines()
+    assert rows[-1].count(",") == rows[0].count(",")  # the last row is whole
