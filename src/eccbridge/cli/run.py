@@ -97,7 +97,10 @@ class RunSummary:
             f"{st.retransmits} retransmits, {st.heartbeats_unanswered} heartbeats unanswered, "
             f"{st.host_timeouts} host timeouts, {st.reconnects} reconnects"
         )
-        out.append(f"line: {rig.round_trip.summary()}")
+        out.append(
+            f"line: {rig.round_trip.summary()}; longest reader stall "
+            f"{st.reader_gap_max_s * 1e3:.0f} ms"
+        )
         if self.csv is not None:
             out.append(f"csv: {self.csv.path} ({self.csv.rows} rows)")
         if ended is not None:

@@ -70,6 +70,8 @@ log = logging.getLogger(__name__)
 UNO_RESET_S = 1.7
 """An Uno's bootloader keeps the board silent this long after the port opens (spec §3)."""
 HELLO_INTERVAL_S = 0.25
+READ_CHUNK = 2048
+"""Most bytes the reader takes at once (about 20 telemetry frames with their ground truth)."""
 DEFAULT_TELEMETRY_HZ = 100
 """The rate :meth:`Rig.subscribe` starts when telemetry is off."""
 
@@ -731,6 +733,12 @@ class Rig:
     # ------------------------------------------------------------------ reader
 
     def _read_loop(self) -> None:
+        """Read, heartbeat, decode and dispatch, in that order, in chunks of at most
+        :data:`READ_CHUNK` bytes: a backlog after a stall (a loaded machine) is worked off a few
+        frames at a time with a heartbeat check before each chunk, so that the device's watchdog
+        hears from the host however long the backlog takes (on main it was checked only after a
+        whole backlog)."""
+        last = time.monotonic()
         while not self._closing:
             if self._lockstep:
                 with self._cv:
@@ -743,7 +751,7 @@ class Rig:
             try:
                 port.timeout = READ_TIMEOUT_S
                 waiting = port.in_waiting
-                data = port.read(waiting if waiting > 0 else 1)
+                data = port.read(min(waiting, READ_CHUNK) if waiting > 0 else 1)
             except Exception as exc:  # any failure of the port means it is gone
                 if self._closing:
                     break
@@ -753,11 +761,15 @@ class Rig:
                 with self._cv:
                     self._cv.wait_for(lambda: self._lost is None or self._closing)
                 continue
+            now = time.monotonic()
+            self.stats.reader_gap_max_s = max(self.stats.reader_gap_max_s, now - last)
+            last = now
+            self._heartbeat()
             if data:
                 for frame in self._decoder.feed(data):
                     self._dispatch(frame)
                 self._sync_decoder_stats()
-            self._heartbeat()
+                self._heartbeat()  # the dispatch may have ended one (its ACK)
             with self._cv:
                 self._settle()
                 self._cv.notify_all()

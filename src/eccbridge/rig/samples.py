@@ -111,6 +111,8 @@ class RigStats:
     commands: int = 0
     heartbeats: int = 0
     heartbeats_unanswered: int = 0
+    reader_gap_max_s: float = 0.0
+    """Longest wall time between two reads of the reader thread (a stalled host shows here)."""
     events: int = 0
     host_timeouts: int = 0
     reconnects: int = 0
