@@ -156,5 +156,5 @@ def test_corrupted_line_completes_and_counts_losses(tmp_path: Path) -> None:
     assert lost > 0 and dropped > 0
     rows = read_rows(out)
     check_rows_sane(rows)
-    received = int(summary.split("telemetry ")[1].split(",")[0])
-    assert len(rows) >= received - 1  # every sample received is in the CSV
+    recorded = int(summary.split("telemetry ")[1].split(" recorded")[0])
+    assert len(rows) == recorded  # the summary counts what the CSV holds

@@ -268,3 +268,21 @@ def test_a_signal_swallowed_by_a_finaliser_still_ends_the_wait() -> None:
             rig.sleep(30.0)
         assert info.value.exit_code == 130
         assert rig.clock() < 2.0
+
+
+def test_a_watchdog_trip_while_idle_is_only_logged(caplog: pytest.LogCaptureFixture) -> None:
+    # A host busy importing Rerun between the handshake and its first command may leave the
+    # device silent for 500 ms: nothing moves, so the session goes on (and says so).
+    muted = [False]
+    with Rig.connect(
+        lambda: Filter(open_port(LOCKSTEP), drop_out=lambda f: muted[0]), LOCKSTEP
+    ) as rig:
+        rig.set_telemetry(50)
+        muted[0] = True
+        with caplog.at_level(logging.WARNING, logger="eccbridge.rig.client"):
+            rig.sleep(1.0)
+        muted[0] = False
+        assert rig.device_stopped is None
+        assert any("while its wheels were idle" in r.getMessage() for r in caplog.records)
+        rig.set_duty(d0=0.3)
+        rig.sleep(0.3)

@@ -147,6 +147,10 @@ def command(
 ) -> None:
     """Open, upload, run, record, stop, summarise."""
     profile = profiles.load(profile_spec)
+    if save_path is not None or viewer:
+        # Import Rerun (seconds on a loaded machine, holding the GIL) before the session starts,
+        # not between the handshake and the first command where it starves the heartbeats.
+        import eccbridge.recording.rerun_logger  # noqa: F401
     summary = RunSummary()
     ended: EccbridgeError | None = None
     with open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig:

@@ -221,6 +221,8 @@ class Rig:
         self._fatal: EccbridgeError | None = None
         self._device_stop: EccbridgeError | None = None
         self._cmd_waiting = 0  # commands waiting for the channel: heartbeats give way to them
+        self._moving = False  # a motion command or a profile is in force (the watchdog stops it)
+        self._idle_trip_logged = False
         self._listeners: tuple[SampleListener, ...] = ()
         self._event_listeners: tuple[EventListener, ...] = ()
         self._decoder = p.StreamDecoder()
@@ -642,6 +644,10 @@ class Rig:
 
     def _remember(self, msg: p.Message) -> None:
         """Keep what a reconnection must restore."""
+        if isinstance(msg, p.SetDuty | p.SetSpeed | p.ProfileStart):
+            self._moving = True
+        elif isinstance(msg, p.Stop | p.Estop):
+            self._moving = False
         if isinstance(msg, p.SetDuty | p.SetSpeed):
             kind = "duty" if isinstance(msg, p.SetDuty) else "speed"
             for wheel in (0, 1):
@@ -917,8 +923,23 @@ class Rig:
                     self.listener_error = exc
 
     def _stopped_listening(self) -> None:
-        """The device's host watchdog tripped during this session: it stopped the wheels."""
+        """The device's host watchdog tripped during this session: it stopped the wheels.
+
+        Only an end of the work when something was in force (a motion command or a profile):
+        tripped while idle (a host busy importing a large module before its first command), the
+        device had nothing to stop and the next frame clears the flag; that is logged only.
+        """
         if self._device_stop is not None:
+            return
+        if not self._moving:
+            if not self._idle_trip_logged:
+                self._idle_trip_logged = True
+                log.warning(
+                    "%s: the device's host watchdog tripped while its wheels were idle "
+                    "(the host was silent for %d ms); nothing was stopped",
+                    self.port_name,
+                    self.info.reply.watchdog_ms if self.info is not None else 0,
+                )
             return
         latest = self.latest
         at = f" at device time {latest.t_s:.3f} s" if latest is not None else ""
