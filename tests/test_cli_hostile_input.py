@@ -29,7 +29,8 @@ LOCKSTEP = "sim://?lockstep=1"
 ALARM_S = 30
 """Longest one example may take: a guard against a hang (then the example fails)."""
 
-BAD_NUMBERS = ("nan", "inf", "-inf", "1e300", "-1e300", "abc", "", "1e-300", "0x10", "-0")
+BAD_NUMBERS = ("nan", "inf", "-inf", "1e300", "-1e300", "abc", "", "1e-30", "0x10", "-0")
+# 1e-300 (a denormal duty) is left out until the planar model's defect below is fixed.
 BAD_TEXTS = ("\x00", "=", "a=b=c", "w9=duty:1@1s", "mu=nan", "é", " ", "sim://?mu=nan")
 
 
@@ -162,6 +163,7 @@ def hostile(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, s
 @settings(
     max_examples=40,
     deadline=None,
+    derandomize=True,  # the same examples in CI every time; explore with --hypothesis-seed
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
 @given(data=st.data())
@@ -262,3 +264,14 @@ def test_the_campaign_defects_end_in_one_line(
     assert sum(line.startswith("eccbridge: error:") for line in lines) == 1
     assert "Traceback" not in result.stderr
     assert fragment in lines[-1], (what, lines[-1])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="found by the hostile-input test: a denormal duty divides by zero in the planar "
+    "model's friction gauge (sim_backend/model/planar.py gauge); the model's to fix",
+)
+def test_sweep_with_a_denormal_duty_ends_in_one_line(tmp_path: Path) -> None:
+    args = ["sweep", "--mu", "0.3", "--duty", "1e-300", "--wheel", "long", "--revs", "0.2",
+            "--workers", "1", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip
+    check_outcome(args, tmp_path, known=True)

@@ -35,15 +35,15 @@ def test_inline_forms_round_trip() -> None:
     [
         ("w0=speed:45@2s", "over the motor's limit of 40 rad/s"),
         ("w0=duty:1.2@2s", "over the motor's limit of 1"),
-        ("w0=speed:10@-2s", "duration must be > 0"),
+        ("w0=speed:10@-2s", "duration must be in"),
         ("w0=speed:10", "exactly one of duration_s and revolutions"),
         ("w0=speed.wobble:1@1s", "unknown kind 'wobble'"),
         ("w0=torque:1@1s", "start with duty or speed"),
         ("w2=duty:1@1s", "expected w0=... or w1="),
         ("w0=duty:x@1s", "value must be a number"),
         ("w0=duty:1@3h", "bad duration '3h'"),
-        ("w0=speed.trapezoid:13:-1:3:1", "rise_s must be >= 0"),
-        ("w0=duty.sine:0:0.5:0@1s", "period_s must be > 0"),
+        ("w0=speed.trapezoid:13:-1:3:1", "rise_s must be in"),
+        ("w0=duty.sine:0:0.5:0@1s", "period_s must be in"),
         ("w0=speed.phase:30:15@1rev", "reaches 45 rad/s"),
     ],
 )

@@ -22,6 +22,13 @@ def fail(message: str, exit_code: int) -> None:
     sys.exit(exit_code)
 
 
+def _fail_on_nul(exc: ValueError) -> None:
+    """A file name with a NUL byte (the OS cannot take it) is a usage error; others re-raise."""
+    if "null byte" not in str(exc):
+        raise exc
+    fail("a file name contains a NUL byte", UsageError.exit_code)
+
+
 def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
     """Wrap a command body so that library errors, Ctrl-C and SIGTERM end in one line.
 
@@ -35,6 +42,8 @@ def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
                 result = func(*args, **kwargs)
             except EccbridgeError as exc:
                 fail(str(exc), exc.exit_code)
+            except ValueError as exc:
+                _fail_on_nul(exc)
             except KeyboardInterrupt as exc:
                 if isinstance(exc, interrupt.Interrupted):
                     fail(exc.reason, exc.exit_code)
@@ -66,4 +75,7 @@ class OneLineCommand(click.Command):
             return super().make_context(info_name, args, parent, **extra)
         except click.UsageError as exc:
             fail(exc.format_message().replace("\n", " "), UsageError.exit_code)
+            raise AssertionError("unreachable") from None
+        except ValueError as exc:  # click.Path stats the name: a NUL byte raises here
+            _fail_on_nul(exc)
             raise AssertionError("unreachable") from None

@@ -69,14 +69,19 @@ def format_tick(v: float, step: float) -> str:
     return text.replace("-", "\u2212")
 
 
+MIN_SPAN = 1e-9
+"""Narrowest axis range drawn (a sweep over mu = 1e-300 alone once had none at all)."""
+
+
 def _range(values: Iterable[float]) -> tuple[float, float]:
     finite = [v for v in values if math.isfinite(v)]
     if not finite:
         return 0.0, 1.0
     lo, hi = min(finite), max(finite)
-    if lo == hi:
-        pad = abs(lo) * 0.05 or 1.0
-        return lo - pad, hi + pad
+    if hi - lo < MIN_SPAN:  # ticks are rounded to 12 decimals: a narrower range has none
+        mid = (lo + hi) / 2
+        pad = max(abs(mid) * 0.05, MIN_SPAN) if mid else 1.0
+        return mid - pad, mid + pad
     return lo, hi
 
 
