@@ -279,7 +279,7 @@ def test_a_watchdog_trip_while_idle_is_only_logged(caplog: pytest.LogCaptureFixt
     ) as rig:
         rig.set_telemetry(50)
         muted[0] = True
-        with caplog.at_level(logging.WARNING, logger="eccbridge.rig.client"):
+        with caplog.at_level(logging.INFO, logger="eccbridge.rig.client"):
             rig.sleep(1.0)
         muted[0] = False
         assert rig.device_stopped is None

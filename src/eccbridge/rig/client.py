@@ -934,7 +934,7 @@ class Rig:
         if not self._moving:
             if not self._idle_trip_logged:
                 self._idle_trip_logged = True
-                log.warning(
+                log.info(  # nothing was stopped: not a warning (-v shows it)
                     "%s: the device's host watchdog tripped while its wheels were idle "
                     "(the host was silent for %d ms); nothing was stopped",
                     self.port_name,
