@@ -133,7 +133,8 @@ def check_outcome(args: list[str], tmp: Path, known: bool) -> None:
     """Run ``eccbridge ARGS`` in process and check how it ended."""
     runner = CliRunner()
     try:
-        with _alarm(ALARM_S):
+        # In a scratch directory: a hostile value may well be an output file's name.
+        with runner.isolated_filesystem(temp_dir=tmp), _alarm(ALARM_S):
             result = runner.invoke(main, args, catch_exceptions=True)
     except Exception as exc:  # the alarm
         if known:
