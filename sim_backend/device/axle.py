@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+from sim_backend.model.dopri import StepControl, integrate_plain, stepper
 from sim_backend.model.params import FieldSpec, ParamSet
 
 _SPEC: FieldSpec = {
@@ -46,27 +47,52 @@ class AxleParams(ParamSet):
 
 
 class AxleWheel:
-    """Motor plus pendulum on a fixed axle, integrated with classical RK4 at the control tick.
+    """Motor plus pendulum on a fixed axle, stepped by the model's integrator core.
 
-    With the defaults the fastest time constant is ``J/k`` = 7.8 ms and the pendulum's natural
-    frequency ``sqrt(g/a)`` = 20 rad/s, so two RK4 substeps per 1 ms tick are accurate to well
-    below an encoder count.
+    The equation is the line model's in stick (the third of eq. (5) with the case at rest, the
+    motor of eq. (4) with a signed duty), so the same Dormand-Prince steps and PI step control
+    (:mod:`sim_backend.model.dopri`) integrate it, to ``rtol``/``atol`` per component (scales:
+    1 rad for phi, ``|omega|`` for omega). A 1 ms tick costs one step once the step size has
+    settled (with the defaults the fastest time constant is ``J/k`` = 7.8 ms and the pendulum's
+    natural frequency ``sqrt(g/a)`` = 20 rad/s).
     """
 
-    __slots__ = ("_ag", "_inv_j", "_k", "_m0", "omega_rad_s", "phi_rad", "substeps")
+    __slots__ = (
+        "_ag", "_control", "_dm0", "_inv_j", "_k", "_k1", "_k1_at", "_m0", "_step",
+        "_tol_omega", "_tol_phi", "omega_rad_s", "phi_rad",
+    )  # fmt: skip
 
-    def __init__(self, params: AxleParams, phi_rad: float = 0.0, omega_rad_s: float = 0.0) -> None:
+    def __init__(
+        self,
+        params: AxleParams,
+        phi_rad: float = 0.0,
+        omega_rad_s: float = 0.0,
+        *,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+    ) -> None:
         j = params.w1_m1_kg * params.w1_a_m**2
         self._inv_j = 1.0 / j
         self._ag = params.w1_m1_kg * params.w1_a_m * params.w1_g_m_s2
         self._m0 = params.w1_M0_n_m
         self._k = params.w1_k_n_m_s
+        self._dm0 = 0.0
+        self._tol_phi = atol + rtol
+        self._tol_omega = (atol, rtol)
+        self._control = StepControl(1e-3, 0.05)
+        self._step = stepper(2)
+        self._k1: list[float] | None = None
+        self._k1_at: list[float] = []
         self.phi_rad = phi_rad
         self.omega_rad_s = omega_rad_s
-        self.substeps = 2
 
-    def _acc(self, phi: float, omega: float, dm0: float) -> float:
-        return (dm0 - self._k * omega - self._ag * math.sin(phi)) * self._inv_j
+    def _f(self, _t: float, y: list[float]) -> list[float]:
+        """``(omega, phiddot)``: ``J*phiddot = d*M0 - k*omega - m1*a*g*sin(phi)``."""
+        return [y[1], (self._dm0 - self._k * y[1] - self._ag * math.sin(y[0])) * self._inv_j]
+
+    def _tol(self, y0: list[float], y1: list[float]) -> tuple[float, float]:
+        atol, rtol = self._tol_omega
+        return self._tol_phi, atol + rtol * max(abs(y0[1]), abs(y1[1]))
 
     def torque_n_m(self, duty: float) -> float:
         """The motor torque now at ``duty``."""
@@ -75,14 +101,12 @@ class AxleWheel:
     def advance(self, dt_s: float, duty: float) -> None:
         """Integrate over ``dt_s`` with the duty held (zero-order hold, as the PWM does)."""
         dm0 = duty * self._m0
-        h = dt_s / self.substeps
-        ph, om = self.phi_rad, self.omega_rad_s
-        acc = self._acc
-        for _ in range(self.substeps):
-            k1p, k1w = om, acc(ph, om, dm0)
-            k2p, k2w = om + 0.5 * h * k1w, acc(ph + 0.5 * h * k1p, om + 0.5 * h * k1w, dm0)
-            k3p, k3w = om + 0.5 * h * k2w, acc(ph + 0.5 * h * k2p, om + 0.5 * h * k2w, dm0)
-            k4p, k4w = om + h * k3w, acc(ph + h * k3p, om + h * k3w, dm0)
-            ph += h / 6.0 * (k1p + 2.0 * k2p + 2.0 * k3p + k4p)
-            om += h / 6.0 * (k1w + 2.0 * k2w + 2.0 * k3w + k4w)
-        self.phi_rad, self.omega_rad_s = ph, om
+        y = [self.phi_rad, self.omega_rad_s]
+        if dm0 != self._dm0 or y != self._k1_at:
+            self._dm0 = dm0
+            self._k1 = None  # f changed, or the state was set from outside
+        y, self._k1 = integrate_plain(
+            self._step, self._f, 0.0, y, dt_s, self._tol, self._control, self._k1
+        )
+        self.phi_rad, self.omega_rad_s = y
+        self._k1_at = y

@@ -33,44 +33,10 @@ from dataclasses import dataclass, field
 from eccbridge.errors import UsageError
 from sim_backend.model.errors import ModelError
 
-from .dopri import (
-    A21,
-    A31,
-    A32,
-    A41,
-    A42,
-    A43,
-    A51,
-    A52,
-    A53,
-    A54,
-    A61,
-    A62,
-    A63,
-    A64,
-    A65,
-    B1,
-    B3,
-    B4,
-    B5,
-    B6,
-    E1,
-    E3,
-    E4,
-    E5,
-    E6,
-    E7,
-    dense_weights,
-    hermite_minimum,
-)
+from .dopri import Step, StepControl, Vec, find_dip, locate, stepper
+from .dopri.control import EPS
 from .motor import check_duty
 from .params import Params
-
-_EPS = 2.220446049250313e-16
-_SAFETY = 0.9
-_GROW_MAX = 5.0
-_SHRINK_MIN = 0.2
-_NO_EVENT, _EVENT, _RETRY = 0, 1, 2
 
 
 class Mode(enum.Enum):
@@ -155,9 +121,10 @@ class Trajectory:
 
 
 AccelFn = Callable[[float, float], tuple[float, float]]
-# (x, v, phi, omega, vdot, phiddot at the end, error norm, stage values for the dense output:
-#  6 of x' = v, 6 of v', 6 of phi' = omega, 6 of omega', for stages 1, 3, 4, 5, 6, 7)
-StepResult = tuple[float, float, float, float, float, float, float, tuple[float, ...]]
+_NO_EVENT, _EVENT, _RETRY = 0, 1, 2
+# The integrated state: (x, v, phi, omega) in slip, (phi, omega) in stick, where the case is
+# at rest and the eccentric turns as on a fixed axle; phi and omega are always the last two.
+_IX, _IV, _IP, _IW = 0, 1, -2, -1
 
 
 class _Sampler:
@@ -217,15 +184,33 @@ def make_accel(p: Params, s: int, duty: float) -> AccelFn:
     return accel_slip
 
 
+def _deriv(acc: AccelFn, s: int) -> Callable[[float, Vec], Vec]:
+    """``f(t, y)`` of the integrated state in mode s (see ``_IX``), from the accelerations."""
+    if s == 0:
+
+        def f_stick(_t: float, y: Vec) -> Vec:
+            return [y[1], acc(y[0], y[1])[1]]
+
+        return f_stick
+
+    def f_slip(_t: float, y: Vec) -> Vec:
+        av, aw = acc(y[2], y[3])
+        return [y[1], av, y[3], aw]
+
+    return f_slip
+
+
 class LineRig:
     """The single-eccentric rig on a rough line, advanced exactly through stick/slip events.
 
     ``advance(dt_s, duty)`` integrates over ``dt_s`` with the duty held constant, events included,
     and returns the new :class:`RigState`; a short advance in which nothing happens costs one
-    Runge-Kutta step. ``run(duration_s, duty, rate_hz)`` samples a longer run. Tolerances: each
-    step's local error is kept below ``atol + rtol*scale`` per component, with scale the
-    eccentricity a for x, 1 rad for phi, ``max(|v|, xi*|omega|)`` for v (xi = m1*a/(m+m1), the
-    case's speed scale when the centre of mass is still) and ``|omega|`` for omega.
+    Runge-Kutta step. ``run(duration_s, duty, rate_hz)`` samples a longer run. The integrator is
+    the core of :mod:`.dopri`; this class supplies the equations (:func:`make_accel`), the error
+    scales and the switching functions. Tolerances: each step's local error is kept below
+    ``atol + rtol*scale`` per component, with scale the eccentricity a for x, 1 rad for phi,
+    ``max(|v|, xi*|omega|)`` for v (xi = m1*a/(m+m1), the case's speed scale when the centre of
+    mass is still) and ``|omega|`` for omega.
     """
 
     def __init__(
@@ -246,28 +231,29 @@ class LineRig:
             if not math.isfinite(getattr(st, name)):
                 raise UsageError(f"initial state {name} must be finite")
         self._t = float(st.t_s)
-        self._x = float(st.x_m)
-        self._v = float(st.v_m_s)
-        self._ph = float(st.phi_rad)
-        self._om = float(st.omega_rad_s)
-        self._s = 0 if self._v == 0.0 else (1 if self._v > 0.0 else -1)
+        v = float(st.v_m_s)
+        self._s = 0 if v == 0.0 else (1 if v > 0.0 else -1)
+        self._x_rest = float(st.x_m)  # x while the case sticks
+        self._y: Vec = [float(st.phi_rad), float(st.omega_rad_s)]
+        if self._s != 0:
+            self._y = [self._x_rest, v, *self._y]
         self._duty = 0.0
-        self._needs_resolve = self._v == 0.0
+        self._needs_resolve = v == 0.0
         self._rtol = rtol
         self._atol = atol
         self._sc_x = atol + rtol * params.a_m
         self._sc_p = atol + rtol
         self._xi = params.m1_kg * params.a_m / (params.m_kg + params.m1_kg)
-        self._h = min(1e-3, max_step_s)
-        self._h_max = max_step_s
+        self._control = StepControl(1e-3, max_step_s)
         self._big_a = params.m1_kg * params.a_m
         self._big_j = params.m1_kg * params.a_m * params.a_m
         self._w = (params.m_kg + params.m1_kg) * params.g_m_s2
         self._acc: AccelFn = make_accel(params, self._s, 0.0)
-        self._rk: Callable[[float], StepResult] = self._rk_stick if self._s == 0 else self._rk_slip
-        self._a1v = 0.0
-        self._a1w = 0.0
-        self._k1_valid = False
+        self._f = _deriv(self._acc, self._s)
+        self._step_fn = stepper(len(self._y))
+        self._tol = self._tol_stick if self._s == 0 else self._tol_slip
+        self._k1: Vec | None = None
+        # the stick switching functions and their slopes at the current point, if known
         self._left: tuple[float, float, float, float] | None = None
         self._next_left: tuple[float, float, float, float] | None = None
         self._fresh_slip = False
@@ -275,7 +261,6 @@ class LineRig:
         # motion resemble each other, so it is the best first try when the mode is entered again.
         self._h_enter: dict[int, float] = {}
         self._entering = False
-        self._err_old = 1e-4
         self._burst_t0 = -math.inf
         self._burst_n = 0
         self._sampler: _Sampler | None = None
@@ -291,9 +276,8 @@ class LineRig:
     def state(self) -> RigState:
         """The current state."""
         s = self._s
-        return RigState(
-            self._t, self._x, self._v, self._ph, self._om, Mode.STICK if s == 0 else Mode.SLIP, s
-        )
+        x, v, ph, om = self._full(self._y)
+        return RigState(self._t, x, v, ph, om, Mode.STICK if s == 0 else Mode.SLIP, s)
 
     @property
     def t_s(self) -> float:
@@ -313,7 +297,7 @@ class LineRig:
     def forces(self, duty: float | None = None) -> Forces:
         """N, F, motor torque and accelerations now, for the last duty (or the one given)."""
         d = self._duty if duty is None else check_duty(duty)
-        return self._forces(self._ph, self._om, self._s, d)
+        return self._forces(self._y[_IP], self._y[_IW], self._s, d)
 
     def advance(self, dt_s: float, duty: float) -> RigState:
         """Integrate over ``dt_s`` seconds with the motor at ``duty``; return the new state."""
@@ -358,7 +342,7 @@ class LineRig:
             if self._needs_resolve:
                 self._resolve_at_rest()  # before sampling: the first row is in the mode it gets
             self._sampler = sampler
-            self._sample_point(self._t, self._x, self._v, self._ph, self._om)
+            self._sample_point(self._t, *self._full(self._y))
             sampler.advance_index()
             self._integrate(self._t + duration_s)
         finally:
@@ -383,7 +367,11 @@ class LineRig:
     def _stick_values(
         self, ph: float, om: float, aw: float
     ) -> tuple[float, float, float, float, float]:
-        """(mu*N - F, mu*N + F, their time derivatives, N) in stick, F the holding force."""
+        """(mu*N - F, mu*N + F, their time derivatives, N) in stick, F the holding force.
+
+        Eq. (2) for N and the first of eq. (5) with vdot = 0 for F; the derivatives use the
+        jerk of phi from the third of eq. (5) with the motor of eq. (4).
+        """
         p = self.params
         big_a = self._big_a
         sn, cs = math.sin(ph), math.cos(ph)
@@ -397,27 +385,48 @@ class LineRig:
         return mu * n - f, mu * n + f, mu * dn - df, mu * dn + df, n
 
     def _normal(self, ph: float, om: float, aw: float) -> float:
+        """Eq. (2)."""
         return self._w + self._big_a * (aw * math.sin(ph) + om * om * math.cos(ph))
 
     def _delta(self, ph: float, s: int) -> float:
+        """Eq. (7)'s Delta for a slide in direction s."""
         p = self.params
         sn, cs = math.sin(ph), math.cos(ph)
         return self._big_j * (p.m_kg + p.m1_kg * sn * (sn - p.mu * s * cs))
 
+    def _full(self, y: Vec) -> tuple[float, float, float, float]:
+        """``(x, v, phi, omega)`` of an integrated state in the current mode."""
+        if self._s == 0:
+            return self._x_rest, 0.0, y[0], y[1]
+        return y[0], y[1], y[2], y[3]
+
+    def _tol_slip(self, y0: Vec, y1: Vec) -> tuple[float, float, float, float]:
+        """The error scales of the class docstring, ``atol + rtol*scale`` per component."""
+        aw = max(abs(y0[_IW]), abs(y1[_IW]))
+        av = max(abs(y0[_IV]), abs(y1[_IV]), self._xi * aw)
+        atol, rtol = self._atol, self._rtol
+        return self._sc_x, atol + rtol * av, self._sc_p, atol + rtol * aw
+
+    def _tol_stick(self, y0: Vec, y1: Vec) -> tuple[float, float]:
+        """The scales of phi and omega (x and v do not move)."""
+        return self._sc_p, self._atol + self._rtol * max(abs(y0[_IW]), abs(y1[_IW]))
+
     def _set_duty(self, duty: float) -> None:
         self._duty = check_duty(duty)
         self._acc = make_accel(self.params, self._s, self._duty)
-        self._k1_valid = False
+        self._f = _deriv(self._acc, self._s)
+        self._k1 = None
         self._left = None
-        if self._v == 0.0:
+        if self._s == 0 or self._y[_IV] == 0.0:
             # A new duty changes the holding force at once: re-check the friction cone.
             self._needs_resolve = True
 
     def _resolve_at_rest(self) -> None:
         """At v = 0: stick if the holding force is inside the friction cone, else slide away."""
         self._needs_resolve = False
-        aw = make_accel(self.params, 0, self._duty)(self._ph, self._om)[1]
-        gp, gm, _dp, _dm, n = self._stick_values(self._ph, self._om, aw)
+        ph, om = self._y[_IP], self._y[_IW]
+        aw = make_accel(self.params, 0, self._duty)(ph, om)[1]
+        gp, gm, _dp, _dm, n = self._stick_values(ph, om, aw)
         if n <= 0.0:
             self._fail_lift_off(self._t)
         # Inside the cone: stick. Outside: slide against the holding force (s = -sign F).
@@ -433,430 +442,232 @@ class LineRig:
                 self._emit(TransitionKind.REVERSAL, old_s, new_s)
 
     def _switch(self, new_s: int) -> None:
-        if new_s != 0 and self._delta(self._ph, new_s) <= 0.0:
+        if new_s != 0 and self._delta(self._y[_IP], new_s) <= 0.0:
             self._fail_delta(self._t, new_s, starting=True)
+        ph, om = self._y[_IP], self._y[_IW]
+        if new_s == 0:
+            if self._s != 0:
+                self._x_rest = self._y[_IX]
+            self._y = [ph, om]
+        else:
+            self._y = [self._x_rest if self._s == 0 else self._y[_IX], 0.0, ph, om]
         self._s = new_s
-        self._v = 0.0
         self._fresh_slip = new_s != 0
         self._acc = make_accel(self.params, new_s, self._duty)
-        self._rk = self._rk_stick if new_s == 0 else self._rk_slip
-        self._k1_valid = False
+        self._f = _deriv(self._acc, new_s)
+        self._step_fn = stepper(len(self._y))
+        self._tol = self._tol_stick if new_s == 0 else self._tol_slip
+        self._k1 = None
         self._left = None
         self._entering = True
         h_enter = self._h_enter.get(new_s)
         if h_enter is not None:
-            self._h = h_enter
+            self._control.h = h_enter
 
     def _fail_lift_off(self, t: float) -> None:
         raise ModelError(
             f"model limit at t = {t:.6f} s: the normal force N of eq. (2) fell to 0, so the case "
-            f"would lift off the plane (phi = {self._ph:.4f} rad, omega = {self._om:.3f} rad/s); "
-            "the model covers only motion on the plane"
+            f"would lift off the plane (phi = {self._y[_IP]:.4f} rad, "
+            f"omega = {self._y[_IW]:.3f} rad/s); the model covers only motion on the plane"
         )
 
     def _fail_delta(self, t: float, s: int, starting: bool = False) -> None:
         when = "is <= 0 for the slide that would start" if starting else "fell to 0 while sliding"
         raise ModelError(
             f"model limit at t = {t:.6f} s: the determinant Delta of eq. (7) {when} in direction "
-            f"{s:+d} (phi = {self._ph:.4f} rad): the sliding equations are singular for this "
+            f"{s:+d} (phi = {self._y[_IP]:.4f} rad): the sliding equations are singular for this "
             "friction and mass ratio (Painleve paradox)"
         )
 
-    # ------------------------------------------------------------------ Runge-Kutta steps
-
-    def _rk_slip(self, h: float) -> StepResult:
-        """One Dormand-Prince step of length h in slip from the current point (k1 valid)."""
-        acc = self._acc
-        x, v, p, w = self._x, self._v, self._ph, self._om
-        a1, b1 = self._a1v, self._a1w
-        w2 = w + h * (A21 * b1)
-        a2, b2 = acc(p + h * (A21 * w), w2)
-        v3 = v + h * (A31 * a1 + A32 * a2)
-        w3 = w + h * (A31 * b1 + A32 * b2)
-        a3, b3 = acc(p + h * (A31 * w + A32 * w2), w3)
-        v4 = v + h * (A41 * a1 + A42 * a2 + A43 * a3)
-        w4 = w + h * (A41 * b1 + A42 * b2 + A43 * b3)
-        a4, b4 = acc(p + h * (A41 * w + A42 * w2 + A43 * w3), w4)
-        v5 = v + h * (A51 * a1 + A52 * a2 + A53 * a3 + A54 * a4)
-        w5 = w + h * (A51 * b1 + A52 * b2 + A53 * b3 + A54 * b4)
-        a5, b5 = acc(p + h * (A51 * w + A52 * w2 + A53 * w3 + A54 * w4), w5)
-        v6 = v + h * (A61 * a1 + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
-        w6 = w + h * (A61 * b1 + A62 * b2 + A63 * b3 + A64 * b4 + A65 * b5)
-        a6, b6 = acc(p + h * (A61 * w + A62 * w2 + A63 * w3 + A64 * w4 + A65 * w5), w6)
-        vn = v + h * (B1 * a1 + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
-        wn = w + h * (B1 * b1 + B3 * b3 + B4 * b4 + B5 * b5 + B6 * b6)
-        pn = p + h * (B1 * w + B3 * w3 + B4 * w4 + B5 * w5 + B6 * w6)
-        xn = x + h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6)
-        a7, b7 = acc(pn, wn)
-        rtol, atol = self._rtol, self._atol
-        err = abs(h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * vn)) / self._sc_x
-        e = abs(h * (E1 * w + E3 * w3 + E4 * w4 + E5 * w5 + E6 * w6 + E7 * wn)) / self._sc_p
-        if e > err:
-            err = e
-        aw = abs(w) if abs(w) > abs(wn) else abs(wn)
-        av = max(abs(v), abs(vn), self._xi * aw)
-        e = abs(h * (E1 * a1 + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7))
-        e /= atol + rtol * av
-        if e > err:
-            err = e
-        e = abs(h * (E1 * b1 + E3 * b3 + E4 * b4 + E5 * b5 + E6 * b6 + E7 * b7))
-        e /= atol + rtol * aw
-        if e > err:
-            err = e
-        stages = (v, v3, v4, v5, v6, vn, a1, a3, a4, a5, a6, a7,
-                  w, w3, w4, w5, w6, wn, b1, b3, b4, b5, b6, b7)  # fmt: skip
-        return xn, vn, pn, wn, a7, b7, err, stages
-
-    def _rk_stick(self, h: float) -> StepResult:
-        """The same step in stick: x and v stay exactly as they are, only phi and omega move."""
-        acc = self._acc
-        p, w = self._ph, self._om
-        b1 = self._a1w
-        w2 = w + h * (A21 * b1)
-        b2 = acc(p + h * (A21 * w), w2)[1]
-        w3 = w + h * (A31 * b1 + A32 * b2)
-        b3 = acc(p + h * (A31 * w + A32 * w2), w3)[1]
-        w4 = w + h * (A41 * b1 + A42 * b2 + A43 * b3)
-        b4 = acc(p + h * (A41 * w + A42 * w2 + A43 * w3), w4)[1]
-        w5 = w + h * (A51 * b1 + A52 * b2 + A53 * b3 + A54 * b4)
-        b5 = acc(p + h * (A51 * w + A52 * w2 + A53 * w3 + A54 * w4), w5)[1]
-        w6 = w + h * (A61 * b1 + A62 * b2 + A63 * b3 + A64 * b4 + A65 * b5)
-        b6 = acc(p + h * (A61 * w + A62 * w2 + A63 * w3 + A64 * w4 + A65 * w5), w6)[1]
-        wn = w + h * (B1 * b1 + B3 * b3 + B4 * b4 + B5 * b5 + B6 * b6)
-        pn = p + h * (B1 * w + B3 * w3 + B4 * w4 + B5 * w5 + B6 * w6)
-        b7 = acc(pn, wn)[1]
-        err = abs(h * (E1 * w + E3 * w3 + E4 * w4 + E5 * w5 + E6 * w6 + E7 * wn)) / self._sc_p
-        aw = abs(w) if abs(w) > abs(wn) else abs(wn)
-        e = abs(h * (E1 * b1 + E3 * b3 + E4 * b4 + E5 * b5 + E6 * b6 + E7 * b7)) / (
-            self._atol + self._rtol * aw
-        )
-        if e > err:
-            err = e
-        stages = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  w, w3, w4, w5, w6, wn, b1, b3, b4, b5, b6, b7)  # fmt: skip
-        return self._x, self._v, pn, wn, 0.0, b7, err, stages
-
     # ------------------------------------------------------------------ the driver loop
+
+    def _trial(self, h: float) -> Step:
+        """A step of length h from the current point (k1 known)."""
+        assert self._k1 is not None
+        return self._step_fn(self._f, self._t, self._y, h, self._k1, self._tol, None)
 
     def _integrate(self, t_end: float) -> None:
         if self._needs_resolve:
             self._resolve_at_rest()
+        control = self._control
         stalled = 0
         while self._t < t_end:
-            if not self._k1_valid:
-                self._a1v, self._a1w = self._acc(self._ph, self._om)
-                self._k1_valid = True
+            if self._k1 is None:
+                self._k1 = self._f(self._t, self._y)
             rem = t_end - self._t
-            h_want = self._h
+            h_want = control.h
             truncated = h_want >= rem
             h = rem if truncated else h_want
-            res = self._rk(h)
-            err = res[6]
-            if not err <= 1.0:  # also catches NaN
+            st = self._trial(h)
+            if not st.err <= 1.0:  # also catches NaN
                 self.rejected += 1
-                fac = _SHRINK_MIN if err != err else max(_SHRINK_MIN, _SAFETY * err**-0.2)
-                self._h = h * fac
-                if self._h < 64.0 * _EPS * max(1.0, abs(self._t)):
-                    raise ModelError(
-                        f"step size underflow at t = {self._t:.6f} s: the equations are stiff or "
-                        "singular here"
-                    )
+                control.rejected(h, st.err, self._t)
                 continue
-            # PI step control (Hairer & Wanner's DOPRI5 choice: beta = 0.04)
-            fac = (
-                _GROW_MAX
-                if err < 1e-12
-                else min(_GROW_MAX, _SAFETY * err**-0.17 * self._err_old**0.04)
-            )
-            self._err_old = err if err > 1e-4 else 1e-4
-            h_next = min(self._h_max, h * fac)
-            if truncated and h_next < h_want:
-                h_next = h_want
+            h_next = control.accepted(h, st.err, h_want if truncated else None)
             t_before = self._t
-            outcome = self._handle_events(h, res)
+            outcome = self._handle_events(st)
             if outcome == _NO_EVENT:
                 if self._entering:
                     self._entering = False
                     if not truncated:
                         self._h_enter[self._s] = h
-                self._accept(h, res, t_end if truncated else None)
+                self._accept(st, t_end if truncated else None)
                 self._left = self._next_left
-                self._h = h_next
+                control.h = h_next
                 stalled = 0
                 continue
             if outcome == _EVENT and not self._entering:
-                self._h = h_next
+                control.h = h_next
             stalled = stalled + 1 if self._t == t_before else 0
             if stalled > 10_000:
                 raise ModelError(
                     f"no progress at t = {self._t:.6f} s: mode changes without time passing"
                 )
 
-    def _accept(self, h: float, res: StepResult, t_exact: float | None) -> None:
-        t0 = self._t
+    def _accept(self, st: Step, t_exact: float | None) -> None:
         if self._sampler is not None:
-            self._sample_step(t0, h, res)
+            self._sample_step(st)
         if self._s == 0:
-            self.stick_time_s += h
-        self._t = t_exact if t_exact is not None else t0 + h
-        self._x, self._v, self._ph, self._om = res[0], res[1], res[2], res[3]
-        self._a1v, self._a1w = res[4], res[5]
+            self.stick_time_s += st.h
+        self._t = t_exact if t_exact is not None else self._t + st.h
+        self._y = st.y
+        self._k1 = st.k7
         self.steps += 1
         self._fresh_slip = False
         self._left = None
 
     # ------------------------------------------------------------------ events
 
-    def _handle_events(self, h: float, res: StepResult) -> int:
-        """Check the step [t, t+h]; on an event move to it and switch modes.
+    def _handle_events(self, st: Step) -> int:
+        """Check the step; on an event move to it and switch modes.
 
         Returns _NO_EVENT (the caller accepts the whole step), _EVENT (the state is now at the
-        event, in the new mode) or _RETRY (nothing moved; retry with the shorter ``self._h``).
+        event, in the new mode) or _RETRY (nothing moved; retry with the shorter step).
         """
         s = self._s
+        y5, k7 = st.y, st.k7
         if s == 0:
-            end = self._stick_values(res[2], res[3], res[5])
+            end = self._stick_values(y5[_IP], y5[_IW], k7[_IW])
             left = self._left
             if left is None:
-                left = self._stick_values(self._ph, self._om, self._a1w)[:4]
+                left = self._stick_values(self._y[_IP], self._y[_IW], st.k1[_IW])[:4]
             hit = -1
             if end[0] <= 0.0:
                 hit = 0
             if end[1] <= 0.0 and (hit < 0 or end[1] < end[0]):
                 hit = 1
-            bracket_hi, bracket_res = h, res
+            top: Step | None = None
             if hit < 0:
-                dip = self._dip(h, res, left, end)
+                dip = self._stick_dip(st, left, end)
                 if dip is None:
                     if end[4] <= 0.0:
-                        self._locate_failure(h, res, "N")
+                        self._locate_failure(st, "N")
                     self._next_left = end[:4]
                     return _NO_EVENT
-                hit, tau = dip
-                found = self._probe_dip(hit, h, tau, left[hit + 2], end[hit + 2])
-                if found is None:
-                    self._next_left = end[:4]
-                    return _NO_EVENT
-                bracket_hi, bracket_res = found
-            h_ev, res_ev = self._locate(hit, left[hit], bracket_hi, bracket_res, h, res)
-            self._accept(h_ev, res_ev, None)
-            if self._normal(self._ph, self._om, self._a1w) <= 0.0:
+                hit, top = dip
+            self._accept(locate(self._stick_function(hit), self._trial, st, left[hit], top), None)
+            if self._normal(self._y[_IP], self._y[_IW], self._k1[_IW]) <= 0.0:  # type: ignore[index]
                 self._fail_lift_off(self._t)
             self._switch(-1 if hit == 0 else 1)
             self._emit(TransitionKind.STICK_TO_SLIP, 0, self._s)
             return _EVENT
 
         self._next_left = None
-        sv_end = s * res[1]
+        sv_end = s * y5[_IV]
         if self._fresh_slip and sv_end <= 0.0:
             # The slide that has just begun did not develop within h: retry shorter. One that
             # never develops is a grazing contact, and the case stays stuck.
-            if h > 1e-9 * max(1.0, abs(self._t)):
-                self._h = h * 0.125
+            if st.h > 1e-9 * max(1.0, abs(self._t)):
+                self._control.h = st.h * 0.125
                 self.rejected += 1
                 return _RETRY
             self._switch(0)
             self._emit(TransitionKind.SLIP_TO_STICK, s, 0)
             return _EVENT
-        if self._normal(res[2], res[3], res[5]) <= 0.0:
-            self._locate_failure(h, res, "N")
-        if self._delta(res[2], s) <= 0.0:
-            self._locate_failure(h, res, "Delta")
-        bracket_hi, bracket_res = h, res
+        if self._normal(y5[_IP], y5[_IW], k7[_IW]) <= 0.0:
+            self._locate_failure(st, "N")
+        if self._delta(y5[_IP], s) <= 0.0:
+            self._locate_failure(st, "Delta")
+        top = None
         if sv_end > 0.0:
-            if self._fresh_slip:
+            d0, d1 = s * st.k1[_IV], s * k7[_IV]
+            if self._fresh_slip or not d0 < 0.0 < d1:
                 return _NO_EVENT
-            d0, d1 = s * self._a1v, s * res[4]
-            tau_v = self._suspect_dip(0, h, res, s * self._v, sv_end, d0, d1)
-            found = None if tau_v is None else self._probe_dip(0, h, tau_v, d0, d1)
-            if found is None:
+            top = find_dip(
+                st.h,
+                s * self._y[_IV],
+                sv_end,
+                d0,
+                d1,
+                lambda tau: self._slip_extension(st, tau),
+                self._slip_trial,
+            )
+            if top is None:
                 return _NO_EVENT
-            bracket_hi, bracket_res = found
-        h_ev, res_ev = self._locate(0, s * self._v, bracket_hi, bracket_res, h, res)
-        self._accept(h_ev, res_ev, None)
-        self._v = 0.0
+        self._accept(locate(lambda y: s * y[_IV], self._trial, st, s * self._y[_IV], top), None)
+        self._y[_IV] = 0.0
         self._resolve_at_rest()
         return _EVENT
 
-    def _dip(
+    def _stick_function(self, which: int) -> Callable[[Vec], float]:
+        """Stick switching function ``which`` (0: mu*N - F, 1: mu*N + F) of a state."""
+
+        def g(y: Vec) -> float:
+            ph, om = y[_IP], y[_IW]
+            return self._stick_values(ph, om, self._acc(ph, om)[1])[which]
+
+        return g
+
+    def _stick_dip(
         self,
-        h: float,
-        res: StepResult,
+        st: Step,
         left: tuple[float, float, float, float],
         end: tuple[float, float, float, float, float],
-    ) -> tuple[int, float] | None:
-        """A stick switching function that may dip below zero inside the step: (index, where)."""
-        best: tuple[int, float] | None = None
+    ) -> tuple[int, Step] | None:
+        """A stick switching function that dips below zero inside the step: (which, a step
+        to a point where it is <= 0), the earlier of the two."""
+        best: tuple[int, Step] | None = None
         for i in (0, 1):
-            tau = self._suspect_dip(i, h, res, left[i], end[i], left[i + 2], end[i + 2])
-            if tau is not None and (best is None or tau < best[1]):
-                best = (i, tau)
+            if not left[i + 2] < 0.0 < end[i + 2]:
+                continue  # no interior minimum (find_dip's first test, without the closures)
+
+            def on_extension(tau: float, i: int = i) -> tuple[float, float]:
+                y = st.at(tau)
+                ph, om = y[_IP], y[_IW]
+                g = self._stick_values(ph, om, self._acc(ph, om)[1])
+                return g[i], g[i + 2]
+
+            def on_step(tau: float, i: int = i) -> tuple[float, float, Step]:
+                r = self._trial(tau)
+                g = self._stick_values(r.y[_IP], r.y[_IW], r.k7[_IW])
+                return g[i], g[i + 2], r
+
+            found = find_dip(st.h, left[i], end[i], left[i + 2], end[i + 2], on_extension, on_step)
+            if found is not None and (best is None or found.h < best[1].h):
+                best = (i, found)
         return best
 
-    def _suspect_dip(
-        self, which: int, h: float, res: StepResult, g0: float, g1: float, d0: float, d1: float
-    ) -> float | None:
-        """Where switching function ``which`` (positive at both ends) may be <= 0, if anywhere.
+    def _slip_extension(self, st: Step, tau: float) -> tuple[float, float]:
+        """``s*v`` and its slope ``s*vdot`` on the step's continuous extension."""
+        y = st.at(tau)
+        return self._s * y[_IV], self._s * self._acc(y[_IP], y[_IW])[0]
 
-        Only a function whose slope goes from - to + has an interior minimum. The cubic Hermite
-        model of the step filters out minima far from zero; for the rest the minimum is found on
-        the continuous extension (regula falsi on the slope) and reported if it comes within a
-        tenth of the end values, to be checked with a real step there.
-        """
-        if not d0 < 0.0 < d1:
-            return None
-        m = hermite_minimum(h, g0, g1, d0, d1)
-        low = min(g0, g1)
-        if m is not None and m[1] > 0.5 * low:
-            return None
-        a, da, b, db = 0.0, d0, h, d1
-        side = 0
-        g_c, c = low, 0.5 * h
-        for _ in range(40):
-            c = b - db * (b - a) / (db - da)
-            if not a < c < b:
-                c = 0.5 * (a + b)
-            g_c, d_c = self._dense_event(which, h, res, c)
-            if d_c > 0.0:
-                b, db = c, d_c
-                if side == -1:
-                    da *= 0.5
-                side = -1
-            else:
-                a, da = c, d_c
-                if side == 1:
-                    db *= 0.5
-                side = 1
-            if b - a <= 1e-6 * h:
-                break
-        return c if g_c <= 0.1 * low else None
+    def _slip_trial(self, tau: float) -> tuple[float, float, Step]:
+        r = self._trial(tau)
+        return self._s * r.y[_IV], self._s * r.k7[_IV], r
 
-    def _probe_dip(
-        self, which: int, h: float, tau: float, d0: float, d1: float
-    ) -> tuple[float, StepResult] | None:
-        """Check a suspected dip with real steps: a length where the function is <= 0, or None.
-
-        Starts at the continuous extension's minimum and refines it by regula falsi on the
-        slope of the real steps' end values (the extension is only as accurate as the step).
-        """
-        a, da, b, db = 0.0, d0, h, d1
-        t = tau
-        for _ in range(4):
-            r = self._rk(t)
-            g, dg = self._event_value(r, which)
-            if g <= 0.0:
-                return t, r
-            if dg > 0.0:
-                b, db = t, dg
-            else:
-                a, da = t, dg
-            nxt = b - db * (b - a) / (db - da)
-            if abs(nxt - t) <= 1e-9 * h:
-                break
-            t = nxt
-        return None
-
-    def _event_value(self, res: StepResult, which: int) -> tuple[float, float]:
-        """Switching function ``which`` and its time derivative at the end of a step."""
-        if self._s == 0:
-            g = self._stick_values(res[2], res[3], res[5])
-            return g[which], g[which + 2]
-        return self._s * res[1], self._s * res[4]
-
-    def _dense_event(
-        self, which: int, h: float, res: StepResult, tau: float
-    ) -> tuple[float, float]:
-        """Switching function ``which`` and its slope on a step's continuous extension at t+tau."""
-        wts = dense_weights(tau / h)
-        st = res[7]
-        ph = self._ph + h * _dot6(wts, st, 12)
-        om = self._om + h * _dot6(wts, st, 18)
-        av, aw = self._acc(ph, om)
-        if self._s != 0:
-            return self._s * (self._v + h * _dot6(wts, st, 6)), self._s * av
-        g = self._stick_values(ph, om, aw)
-        return g[which], g[which + 2]
-
-    def _locate(
-        self,
-        which: int,
-        g_lo: float,
-        h_hi: float,
-        res_hi: StepResult,
-        h_full: float,
-        res_full: StepResult,
-    ) -> tuple[float, StepResult]:
-        """The step length at which switching function ``which`` reaches zero.
-
-        Known: the function is ``g_lo > 0`` at length 0 and ``<= 0`` at ``h_hi`` (step result
-        ``res_hi``); ``res_full`` is the step of length ``h_full >= h_hi`` whose continuous
-        extension gives the first guess. Returns a length within a few ulps of t of the root
-        (normally where a Newton correction falls below that), and the step taken with it.
-        """
-        tol = 4.0 * _EPS * max(1.0, abs(self._t) + h_hi)
-        h_lo = 0.0
-        # 1. root of the continuous extension by regula falsi (Illinois): cheap, no RK steps
-        a, ga = 0.0, g_lo
-        b, gb = h_hi, self._dense_event(which, h_full, res_full, h_hi)[0]
-        guess = h_hi
-        if gb <= 0.0:
-            side = 0
-            for _ in range(60):
-                c = b - gb * (b - a) / (gb - ga)
-                if not a < c < b:
-                    c = 0.5 * (a + b)
-                gc = self._dense_event(which, h_full, res_full, c)[0]
-                if gc <= 0.0:
-                    b, gb = c, gc
-                    if side == -1:
-                        ga *= 0.5
-                    side = -1
-                else:
-                    a, ga = c, gc
-                    if side == 1:
-                        gb *= 0.5
-                    side = 1
-                if b - a <= 1e-7 * h_hi or gc == 0.0:
-                    break
-            guess = b
-        # 2. Newton on the step length with the switching function's slope, kept in the bracket
-        h = guess
-        for _ in range(40):
-            r = self._rk(h)
-            g, dg = self._event_value(r, which)
-            if g <= 0.0:
-                h_hi, res_hi = h, r
-            else:
-                h_lo = h
-            nxt = h - g / dg if dg != 0.0 else -1.0
-            if g == 0.0 or abs(nxt - h) <= tol:
-                return h, r  # the root is within a few ulps of t + h
-            if not h_lo < nxt < h_hi:
-                nxt = 0.5 * (h_lo + h_hi)
-            if h_hi - h_lo <= tol:
-                break
-            h = nxt
-        return h_hi, res_hi
-
-    def _locate_failure(self, h: float, res: StepResult, what: str) -> None:
+    def _locate_failure(self, st: Step, what: str) -> None:
         """Find when N or Delta reached 0 inside the step, move there and raise ModelError."""
         s = self._s
 
-        def value(r: StepResult) -> float:
+        def value(y: Vec) -> float:
             if what == "N":
-                return self._normal(r[2], r[3], r[5])
-            return self._delta(r[2], s)
+                return self._normal(y[_IP], y[_IW], self._acc(y[_IP], y[_IW])[1])
+            return self._delta(y[_IP], s)
 
-        lo, hi = 0.0, h
-        res_hi = res
-        while hi - lo > 4.0 * _EPS * max(1.0, abs(self._t) + hi):
-            mid = 0.5 * (lo + hi)
-            r = self._rk(mid)
-            if value(r) <= 0.0:
-                hi, res_hi = mid, r
-            else:
-                lo = mid
-        self._accept(hi, res_hi, None)
+        g0 = value(self._y)
+        if g0 > 0.0:
+            self._accept(locate(value, self._trial, st, g0), None)
         if what == "N":
             self._fail_lift_off(self._t)
         self._fail_delta(self._t, s)
@@ -871,13 +682,14 @@ class LineRig:
                 f"model limit at t = {self._t:.6f} s: more than 1000 mode changes within 1 ms "
                 "(the contact chatters: Zeno behaviour), the event-driven model cannot go on"
             )
+        x, _v, ph, om = self._full(self._y)
         sampler = self._sampler
         if sampler is not None and sampler.include_transitions:
-            self._sample_point(self._t, self._x, 0.0, self._ph, self._om, force_s=old_s)
-            self._sample_point(self._t, self._x, 0.0, self._ph, self._om, force_s=new_s)
+            self._sample_point(self._t, x, 0.0, ph, om, force_s=old_s)
+            self._sample_point(self._t, x, 0.0, ph, om, force_s=new_s)
         cb = self.on_transition
         if cb is not None:
-            cb(Transition(kind, self._t, self._x, self._ph, self._om, new_s))
+            cb(Transition(kind, self._t, x, ph, om, new_s))
 
     # ------------------------------------------------------------------ sampling
 
@@ -899,38 +711,18 @@ class LineRig:
         tr.M_n_m.append(f.M_n_m)
         tr.mode.append(Mode.STICK if s == 0 else Mode.SLIP)
 
-    def _sample_step(self, t0: float, h: float, res: StepResult) -> None:
+    def _sample_step(self, st: Step) -> None:
+        """The samples that fall inside an accepted step, from its continuous extension."""
         sampler = self._sampler
         assert sampler is not None
+        t0, h = self._t, st.h
         t1 = t0 + h
-        limit = t1 + 4.0 * _EPS * max(1.0, abs(t1))
+        limit = t1 + 4.0 * EPS * max(1.0, abs(t1))
         while sampler.next_t <= limit:
             ts = sampler.next_t
-            theta = (ts - t0) / h
-            if theta >= 1.0:
-                self._sample_point(ts, res[0], res[1], res[2], res[3])
-            else:
-                wts = dense_weights(theta)
-                st = res[7]
-                self._sample_point(
-                    ts,
-                    self._x + h * _dot6(wts, st, 0),
-                    self._v + h * _dot6(wts, st, 6),
-                    self._ph + h * _dot6(wts, st, 12),
-                    self._om + h * _dot6(wts, st, 18),
-                )
+            y = st.y if (ts - t0) / h >= 1.0 else st.at(ts - t0)
+            self._sample_point(ts, *self._full(y))
             sampler.advance_index()
-
-
-def _dot6(w: tuple[float, ...], st: tuple[float, ...], i: int) -> float:
-    return (
-        w[0] * st[i]
-        + w[1] * st[i + 1]
-        + w[2] * st[i + 2]
-        + w[3] * st[i + 3]
-        + w[4] * st[i + 4]
-        + w[5] * st[i + 5]
-    )
 
 
 def simulate(

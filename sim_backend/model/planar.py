@@ -63,7 +63,7 @@ from eccbridge.errors import UsageError
 from sim_backend.model.errors import ModelError
 
 from . import planar_native
-from .dopri import (
+from .dopri.tableau import (
     A21,
     A31,
     A32,

@@ -11,8 +11,8 @@ with N from eq. (2), both now explicit functions of time:
   scanned interval by interval, with an exact search of each interior minimum, so that even a
   grazing touch of the friction cone is found;
 * slip with ``s = sign(v)``: ``(m+m1)*vdot = F_hold_free``, precisely
-  ``vdot = (-mu*s*N - F_hold)/(m+m1)``, integrated by the same Dormand-Prince pair as the free
-  rig, with the stop ``v = 0`` located on the step length.
+  ``vdot = (-mu*s*N - F_hold)/(m+m1)``, integrated by the integrator core of :mod:`.dopri`
+  (the line model's), with the stop ``v = 0`` located on the step length.
 
 :func:`find_stick_threshold` uses this mode to find, by bisection on simulations, the constant
 wheel speed below which a case at rest never moves; :func:`.equations.stick_threshold_rad_s` is
@@ -24,48 +24,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Protocol
 
 from eccbridge.errors import UsageError
 from sim_backend.model.errors import ModelError
 
-from .dopri import (
-    A31,
-    A32,
-    A41,
-    A42,
-    A43,
-    A51,
-    A52,
-    A53,
-    A54,
-    A61,
-    A62,
-    A63,
-    A64,
-    A65,
-    B1,
-    B3,
-    B4,
-    B5,
-    B6,
-    C2,
-    C3,
-    C4,
-    C5,
-    E1,
-    E3,
-    E4,
-    E5,
-    E6,
-    E7,
-    dense_weights,
-    hermite_minimum,
-)
+from .dopri import Step, StepControl, Vec, find_dip, hermite_minimum, illinois, locate, stepper
+from .dopri.control import EPS
 from .line import Forces, Mode, RigState, Trajectory, Transition, TransitionKind
 from .params import Params
-
-_EPS = 2.220446049250313e-16
 
 
 class PrescribedMotion(Protocol):
@@ -117,8 +85,10 @@ class PrescribedRig:
         self._s = 0 if self._v == 0.0 else (1 if self._v > 0.0 else -1)
         self._needs_resolve = self._v == 0.0
         self._rtol, self._atol = rtol, atol
-        self._h = min(1e-3, max_step_s)
+        self._sc_x = atol + rtol * params.a_m
+        self._control = StepControl(1e-3, max_step_s)
         self._h_max = max_step_s
+        self._step_fn = stepper(2)
         self._scan = scan_rad
         self._big_a = params.m1_kg * params.a_m
         self._mt = params.m_kg + params.m1_kg
@@ -218,15 +188,14 @@ class PrescribedRig:
 
     def _check_lift_off(self, t0: float, t1: float) -> None:
         """If N (explicit in t here) is <= 0 at t1, find when it reached 0 and raise."""
-        if self._hold(t1)[0] > 0.0:
+        n1 = self._hold(t1)[0]
+        if n1 > 0.0:
             return
-        lo, hi = t0, t1
-        while hi - lo > 4.0 * _EPS * max(1.0, abs(hi)):
-            mid = 0.5 * (lo + hi)
-            if self._hold(mid)[0] <= 0.0:
-                hi = mid
-            else:
-                lo = mid
+        hi = t1
+        n0 = self._hold(t0)[0]
+        if n0 > 0.0:
+            tol = 4.0 * EPS * max(1.0, abs(t1))
+            hi = illinois(lambda t: self._hold(t)[0], t0, n0, t1, n1, tol)[2]
         raise ModelError(
             f"model limit at t = {hi:.6f} s: the normal force N of eq. (2) fell to 0, so the "
             "case would lift off the plane; the model covers only motion on the plane"
@@ -314,171 +283,97 @@ class PrescribedRig:
         self._t = t
 
     def _root(self, i: int, ta: float, ga: float, tb: float, gb: float) -> float:
-        """Illinois on the closed-form switching function i between ta (> 0) and tb (<= 0)."""
-        side = 0
-        tol = 4.0 * _EPS * max(1.0, abs(tb))
-        while tb - ta > tol and gb != 0.0:
-            tc = tb - gb * (tb - ta) / (gb - ga)
-            if not ta < tc < tb:
-                tc = 0.5 * (ta + tb)
-            gc = self._gvals(tc)[i]
-            if gc <= 0.0:
-                tb, gb = tc, gc
-                if side == -1:
-                    ga *= 0.5
-                side = -1
-            else:
-                ta, ga = tc, gc
-                if side == 1:
-                    gb *= 0.5
-                side = 1
-        return tb
+        """Where the closed-form switching function i reaches 0 between ta (> 0) and tb (<= 0)."""
+        tol = 4.0 * EPS * max(1.0, abs(tb))
+        return illinois(lambda t: self._gvals(t)[i], ta, ga, tb, gb, tol, 200)[2]
 
     def _slope_root(self, i: int, ta: float, tb: float) -> float:
         """Where the slope of switching function i changes from - to + inside (ta, tb)."""
+        tol = 4.0 * EPS * max(1.0, abs(tb))
         da, db = self._gvals(ta)[i + 2], self._gvals(tb)[i + 2]
-        side = 0
-        tol = 4.0 * _EPS * max(1.0, abs(tb))
-        while tb - ta > tol:
-            tc = tb - db * (tb - ta) / (db - da)
-            if not ta < tc < tb:
-                tc = 0.5 * (ta + tb)
-            dc = self._gvals(tc)[i + 2]
-            if dc == 0.0:
-                return tc
-            if dc > 0.0:
-                tb, db = tc, dc
-                if side == -1:
-                    da *= 0.5
-                side = -1
-            else:
-                ta, da = tc, dc
-                if side == 1:
-                    db *= 0.5
-                side = 1
-        return tb
+        return illinois(lambda t: -self._gvals(t)[i + 2], ta, -da, tb, -db, tol, 200)[2]
 
-    def _rk(self, h: float, a1: float) -> tuple[float, float, float, float, tuple[float, ...]]:
-        """One Dormand-Prince step of (x, v) with vdot a function of time only."""
-        t, x, v = self._t, self._x, self._v
-        f = self._vdot
-        a2 = f(t + C2 * h)
-        a3 = f(t + C3 * h)
-        a4 = f(t + C4 * h)
-        a5 = f(t + C5 * h)
-        a6 = f(t + h)
-        v3 = v + h * (A31 * a1 + A32 * a2)
-        v4 = v + h * (A41 * a1 + A42 * a2 + A43 * a3)
-        v5 = v + h * (A51 * a1 + A52 * a2 + A53 * a3 + A54 * a4)
-        v6 = v + h * (A61 * a1 + A62 * a2 + A63 * a3 + A64 * a4 + A65 * a5)
-        vn = v + h * (B1 * a1 + B3 * a3 + B4 * a4 + B5 * a5 + B6 * a6)
-        xn = x + h * (B1 * v + B3 * v3 + B4 * v4 + B5 * v5 + B6 * v6)
-        a7 = a6
-        ex = h * (E1 * v + E3 * v3 + E4 * v4 + E5 * v5 + E6 * v6 + E7 * vn)
-        ev = h * (E1 * a1 + E3 * a3 + E4 * a4 + E5 * a5 + E6 * a6 + E7 * a7)
-        sc_x = self._atol + self._rtol * self.params.a_m
-        sc_v = self._atol + self._rtol * max(abs(v), abs(vn), 1e-3)
-        err = max(abs(ex) / sc_x, abs(ev) / sc_v)
-        return xn, vn, a7, err, (v, v3, v4, v5, v6, vn, a1, a3, a4, a5, a6, a7)
+    def _f(self, t: float, y: Vec) -> Vec:
+        """The case's state (x, v) in a slide: ``(v, vdot(t))``."""
+        return [y[1], self._vdot(t)]
+
+    def _tol(self, y0: Vec, y1: Vec) -> tuple[float, float]:
+        """Error scales: a for x, ``max(|v|, 1 mm/s)`` for v."""
+        return self._sc_x, self._atol + self._rtol * max(abs(y0[1]), abs(y1[1]), 1e-3)
 
     def _slip_until(self, t_end: float) -> None:
         s = self._s
         fresh = self._fresh
         self._fresh = False
-        a1 = self._vdot(self._t)
+        control = self._control
+        k1 = self._f(self._t, [self._x, self._v])
+
+        def trial(h: float) -> Step:
+            return self._step_fn(self._f, self._t, [self._x, self._v], h, k1, self._tol, None)
+
+        def on_extension(st: Step, tau: float) -> tuple[float, float]:
+            return s * st.component_at(1, tau), s * self._vdot(self._t + tau)
+
+        def on_step(tau: float) -> tuple[float, float, Step]:
+            r = trial(tau)
+            return s * r.y[1], s * r.k7[1], r
+
         while self._t < t_end:
             rem = t_end - self._t
-            h = min(self._h, rem)
-            xn, vn, a7, err, st = self._rk(h, a1)
-            if not err <= 1.0:
-                self._h = h * max(0.2, 0.9 * err**-0.2) if err == err else h * 0.2
-                if self._h < 64 * _EPS * max(1.0, abs(self._t)):
-                    raise ModelError(f"step size underflow at t = {self._t:.6f} s")
+            h_want = control.h
+            truncated = h_want >= rem
+            h = rem if truncated else h_want
+            st = trial(h)
+            if not st.err <= 1.0:
+                control.rejected(h, st.err, self._t)
                 continue
-            h_next = min(self._h_max, h * (5.0 if err < 1e-12 else min(5.0, 0.9 * err**-0.2)))
+            h_next = control.accepted(h, st.err, h_want if truncated else None)
             self._check_lift_off(self._t, self._t + h)
-            if fresh and s * vn <= 0.0:
+            if fresh and s * st.y[1] <= 0.0:
                 if h > 1e-9 * max(1.0, abs(self._t)):
-                    self._h = h * 0.125
+                    control.h = h * 0.125
                     continue
                 # a slide that never develops: grazing contact, the case stays put
                 self._s = 0
                 self._v = 0.0
                 self._emit(TransitionKind.SLIP_TO_STICK)
                 return
-            stop = s * vn <= 0.0
+            stop = s * st.y[1] <= 0.0
+            top: Step | None = None
             if not stop and not fresh:
-                d0, d1 = s * a1, s * a7
+                d0, d1 = s * k1[1], s * st.k7[1]
                 if d0 < 0.0 < d1:
-                    m = hermite_minimum(h, s * self._v, s * vn, d0, d1)
-                    if m is not None and m[1] <= 0.1 * min(s * self._v, s * vn):
-                        probe = self._rk(m[0], a1)
-                        if s * probe[1] <= 0.0:
-                            h = m[0]
-                            xn, vn, a7, err, st = probe
-                            stop = True
+                    top = find_dip(
+                        h, s * self._v, s * st.y[1], d0, d1,
+                        partial(on_extension, st), on_step,
+                    )  # fmt: skip
+                    stop = top is not None
             if stop:
-                h, (xn, vn, a7, err, st) = self._locate_stop(s, a1, h, (xn, vn, a7, err, st))
-            self._samples_until(self._t + h, (self._t, h, st))
-            if stop:
-                self._t += h
-            else:
-                self._t = t_end if h == rem else self._t + h
-            self._x, self._v = xn, vn
-            self._h = h_next
-            a1 = a7
+                st = locate(lambda y: s * y[1], trial, st, s * self._v, top)
+            self._samples_until(self._t + st.h, st)
+            self._t = self._t + st.h if stop or not truncated else t_end
+            self._x, self._v = st.y
+            control.h = h_next
+            k1 = st.k7
             fresh = False
             if stop:
                 self._v = 0.0
                 self._resolve()
                 return
 
-    def _locate_stop(
-        self,
-        s: int,
-        a1: float,
-        h_hi: float,
-        res_hi: tuple[float, float, float, float, tuple[float, ...]],
-    ) -> tuple[float, tuple[float, float, float, float, tuple[float, ...]]]:
-        """Newton/bisection on the step length for ``s*v = 0`` (bracket (0, h_hi])."""
-        h_lo = 0.0
-        tol = 4.0 * _EPS * max(1.0, abs(self._t) + h_hi)
-        h = h_hi - res_hi[1] / res_hi[2]
-        for _ in range(100):
-            if not h_lo < h < h_hi:
-                h = 0.5 * (h_lo + h_hi)
-            r = self._rk(h, a1)
-            g = s * r[1]
-            if g <= 0.0:
-                h_hi, res_hi = h, r
-            else:
-                h_lo = h
-            nxt = h - r[1] / r[2] if r[2] != 0.0 else 0.5 * (h_lo + h_hi)
-            if g == 0.0 or abs(nxt - h) <= tol:
-                return h, r
-            if h_hi - h_lo <= tol:
-                break
-            h = nxt
-        return h_hi, res_hi
-
     # ------------------------------------------------------------------ sampling
 
-    def _samples_until(
-        self, t1: float, step: tuple[float, float, tuple[float, ...]] | None
-    ) -> None:
+    def _samples_until(self, t1: float, step: Step | None) -> None:
         traj = self._traj
         if traj is None:
             return
-        limit = t1 + 4.0 * _EPS * max(1.0, abs(t1))
+        limit = t1 + 4.0 * EPS * max(1.0, abs(t1))
         while self._next_sample <= limit:
             ts = self._next_sample
             if step is None:
                 x, v = self._x, self._v
             else:
-                t0, h, st = step
-                w = dense_weights(min(1.0, (ts - t0) / h))
-                x = self._x + h * sum(c * k for c, k in zip(w, st[0:6], strict=True))
-                v = self._v + h * sum(c * k for c, k in zip(w, st[6:12], strict=True))
+                x, v = step.at(min(step.h, ts - self._t))
             ph, om, _al, _je = self.motion(ts)
             fo = self._forces(ts, self._s)
             traj.t_s.append(ts)

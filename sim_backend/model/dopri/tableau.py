@@ -1,10 +1,10 @@
-"""Coefficients of the Dormand-Prince 5(4) pair with Shampine's dense output.
+"""The Butcher tableau of the Dormand-Prince 5(4) pair and Shampine's dense output.
 
 J. R. Dormand, P. J. Prince, "A family of embedded Runge-Kutta formulae", J. Comput. Appl. Math.
 6 (1980) 19-26; L. F. Shampine, "Some practical Runge-Kutta formulas", Math. Comp. 46 (1986)
 135-150. Seven stages, the last evaluated at the new point (first same as last), fifth-order
-solution, fourth-order error estimate, quartic continuous extension. The integrators unroll the
-stages by hand, so the coefficients are plain module floats rather than arrays.
+solution, fourth-order error estimate, quartic continuous extension. The coefficients are plain
+module floats (the step works on lists of floats); ``planar_native.c`` holds the same numbers.
 """
 
 from __future__ import annotations
@@ -51,36 +51,3 @@ def dense_weights(theta: float) -> tuple[float, float, float, float, float, floa
     for p in (P1, P3, P4, P5, P6, P7):
         out.append(theta * (p[0] + theta * (p[1] + theta * (p[2] + theta * p[3]))))
     return out[0], out[1], out[2], out[3], out[4], out[5]
-
-
-def hermite_minimum(
-    h: float, g0: float, g1: float, d0: float, d1: float
-) -> tuple[float, float] | None:
-    """Interior minimum ``(tau, value)`` of the cubic Hermite interpolant of g on [0, h], if any.
-
-    Used to spot an event function that dips below zero and comes back within one step, which a
-    sign test at the step ends would miss (a grazing stick-slip or a velocity that touches zero).
-    Only called when ``d0 < 0 < d1``, so a minimum lies strictly inside.
-    """
-    # g(s) = g0 + s*(d0*h) + s^2*c2 + s^3*c3 with s in [0, 1]
-    dd0, dd1 = d0 * h, d1 * h
-    c2 = 3.0 * (g1 - g0) - 2.0 * dd0 - dd1
-    c3 = 2.0 * (g0 - g1) + dd0 + dd1
-    # g'(s) = dd0 + 2*c2*s + 3*c3*s^2 ; take the root where g' goes from - to +.
-    qa, qb, qc = 3.0 * c3, 2.0 * c2, dd0
-    if abs(qa) < 1e-300:
-        if qb <= 0.0:
-            return None
-        s = -qc / qb
-    else:
-        disc = qb * qb - 4.0 * qa * qc
-        if disc < 0.0:
-            return None
-        root = disc**0.5
-        # the root with g'' = 2*c2 + 6*c3*s > 0
-        s1 = (-qb + root) / (2.0 * qa)
-        s2 = (-qb - root) / (2.0 * qa)
-        s = s1 if qb + 2.0 * qa * s1 > 0.0 else s2
-    if not 0.0 < s < 1.0:
-        return None
-    return s * h, g0 + s * (dd0 + s * (c2 + s * c3))
