@@ -11,6 +11,7 @@ from eccbridge.errors import UsageError
 from sim_backend.model.errors import ModelError
 from sim_backend.model.line import LineRig
 from sim_backend.model.params import Params
+from sim_backend.model import planar_equations as eqs
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState
 from sim_backend.model.planar_params import PlanarParams
 
@@ -195,16 +196,20 @@ def test_pivot_foot_does_not_move_and_its_friction_stays_in_the_cone() -> None:
             foot_at = None
             continue
         seen += 1
-        j = rig._pivot
-        fx, fy = rig._feet[j]
+        e = rig.engine
+        j = e.pivot
+        fx, fy = rig.constants.feet[j]
         c, s = math.cos(st.theta_rad), math.sin(st.theta_rad)
         here = (st.x_m + c * fx - s * fy, st.y_m + s * fx + c * fy)
         if foot_at is None:
             foot_at = here
         assert math.dist(here, foot_at) < 1e-15
-        vx, vy = rig._foot_world_velocity(rig._y, fx, fy)
+        vx, vy = eqs.foot_world_velocity(e.y, fx, fy)
         assert math.hypot(vx, vy) < 1e-15
-        _dy, f_x, f_y, n = rig._pivot_solve(rig._y, j, rig._pivot_sense)
+        _dy, f_x, f_y, ct = eqs.pivot_solve(
+            rig.constants, e.torque1, e.torque2, e.y, j, e.pivot_sense
+        )
+        n = ct.normals(rig.constants)
         assert math.hypot(f_x, f_y) <= rig.params.mu * n[j] * (1.0 + 1e-9)
     assert seen > 50  # it turned about one foot for a good part of the run
     assert rig.pivots > 3 and rig.pivot_time_s > 0.05
@@ -213,18 +218,21 @@ def test_pivot_foot_does_not_move_and_its_friction_stays_in_the_cone() -> None:
 def test_pivot_equations_against_a_full_linear_solve() -> None:
     # the pivot's elimination (yaw about foot j, then the momentum rows for its friction)
     # against numpy solving all seven unknowns (ax, ay, eps, phi1'', phi2'', f_jx, f_jy) at once
-    rig = PlanarRig(PlanarParams(mu=0.4, p2y_m=0.01, cy_m=0.004))
+    pp = PlanarParams(mu=0.4, p2y_m=0.01, cy_m=0.004)
+    c = PlanarRig(pp).constants
+    t1, t2 = 0.2, -0.1  # the motors' d*M0
     y = [0.0, 0.0, 0.3, 0.0, 0.0, -0.7, 1.1, 9.0, -2.0, 12.0]
-    mu = rig.params.mu
+    mu = pp.mu
     for j in range(4):
         for sense in (1.0, -1.0):
-            dy, f_x, f_y, n = rig._pivot_solve(y, j, sense)
-            px, py, lz, fz, mx, my, e1, e2 = rig._affine(y, y[5])
-            jx, jy = rig._feet[j]
+            dy, f_x, f_y, ct = eqs.pivot_solve(c, t1, t2, y, j, sense)
+            n = ct.normals(c)
+            px, py, lz, fz, mx, my, e1, e2 = eqs.affine_rows(c, t1, t2, y, y[5])
+            jx, jy = c.feet[j]
             # friction of the other feet: -mu*N_i*s_i, N_i linear in q (the linear law)
-            lx2, ly2 = rig._lx**2, rig._ly**2
+            lx2, ly2 = pp.foot_dx_m**2, pp.foot_dy_m**2
             fr = np.zeros((3, 6))
-            for fx, fy in rig._feet:
+            for fx, fy in c.feet:
                 if (fx, fy) == (jx, jy):
                     continue
                 dxy = np.array([fx - jx, fy - jy])

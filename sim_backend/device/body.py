@@ -122,8 +122,7 @@ class PlanarBody(Body):
 
     @property
     def wheel_angles(self) -> tuple[float, float]:
-        st = self.rig.state
-        return st.phi1_rad, st.phi2_rad
+        return self.rig.wheel_angles
 
     def truth(self) -> Truth:
         st = self.rig.state

@@ -1,25 +1,32 @@
-"""The planar model's Dormand-Prince step in C (``planar_native.c``), built at first use.
+"""The planar model's engine in C (``planar_native.c``): whole advances, built at first use.
 
-:class:`~sim_backend.model.planar.PlanarRig` spends nearly all its time in the step's six
-right-hand-side evaluations; in C they cost a small fraction of the Python's. The library is
-compiled with gcc into the cache of :mod:`sim_backend.native`. Without gcc (or with
-``ECCBRIDGE_PLANAR_NATIVE=0``) the rig takes its Python step, which is the reference: the two
-agree to a few ulps (``tests/test_planar_native.py``).
+:class:`NativeEngine` has the interface of the Python engine
+(:class:`~.planar_contact.PlanarEngine`): the same state, counters and ``advance``; the C file
+is a function-by-function port of the integrator core, the equations, the gauge and the contact
+modes, so that a 1 ms advance costs one call instead of a Python loop. The constants are
+:class:`~.planar_constants.PlanarConstants`, copied field for field into the C struct of the
+same name (:class:`ConstantsStruct`, derived from the dataclass's fields); the run's state is
+:class:`RunStruct`, which this module reads. The library is compiled with gcc into the cache of
+:mod:`sim_backend.native`. Without gcc (or with ``ECCBRIDGE_PLANAR_NATIVE=0``) the rig takes the
+Python engine, which is the reference (``tests/test_planar_native.py``).
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import logging
 import os
 import shutil
 from pathlib import Path
-from typing import TYPE_CHECKING, TypeAlias, cast
+from typing import Any
 
+from sim_backend.model.errors import ModelError
 from sim_backend.native import NativeBuildError, build_library
 
-if TYPE_CHECKING:
-    from .planar import PlanarRig
+from .dopri.control import underflow_message
+from .planar_constants import PlanarConstants
+from .planar_contact import lift_off_message, step_limit_message, zeno_message
 
 log = logging.getLogger(__name__)
 
@@ -27,28 +34,84 @@ SOURCE = Path(__file__).with_name("planar_native.c")
 CFLAGS = ("-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared")
 
 _D = ctypes.c_double
-_Floats: TypeAlias = "list[ctypes.c_double | float]"  # what typeshed wants for a slice
-_CONSTS = tuple("m0 m1 m2 a1 a2 g cx cy hc p1x p1y h1 p2x p2y h2 ic".split(" "))  # noqa: SIM905
+_I64 = ctypes.c_int64
+_I32 = ctypes.c_int32
 
 
-class PlanarStruct(ctypes.Structure):
-    """``Planar`` of planar_native.c, field for field."""
+def _ctype(f: dataclasses.Field[Any]) -> Any:
+    """A double, or nested arrays of doubles of the field's ``shape``."""
+    t: Any = _D
+    for n in reversed(f.metadata.get("shape", ())):
+        t = t * n
+    return t
+
+
+class ConstantsStruct(ctypes.Structure):
+    """``PlanarConstants`` of planar_native.c: the dataclass's fields, in order."""
+
+    _fields_ = [(f.name, _ctype(f)) for f in dataclasses.fields(PlanarConstants)]
+
+
+class RunStruct(ctypes.Structure):
+    """``PlanarRun`` of planar_native.c: the state of a run (the Python engine's attributes)."""
 
     _fields_ = [
-        *((name, _D) for name in _CONSTS),
-        *((name, _D) for name in ("mu", "k_damp", "mga1", "mga2", "j1", "j2")),
-        ("feet_w", (_D * 4) * 4),
-        ("pivot_sums", ((_D * 9) * 2) * 4),
-        *((name, _D) for name in ("v_reg", "atol", "rtol", "xi", "r_feet", "sc_pos", "sc_ang")),
-        ("torque1", _D),
-        ("torque2", _D),
-        ("reg_feet", (_D * 2) * 4),
-        ("mode", ctypes.c_int),
-        ("pivot", ctypes.c_int),
-        ("pivot_sense", _D),
-        ("pivot_x", _D),
-        ("pivot_y", _D),
-    ]
+        ("c", ctypes.c_void_p),
+        ("req_t_end", _D), ("req_duty1", _D), ("req_duty2", _D), ("req_budget", _I64),
+        ("t", _D), ("y", _D * 10), ("k1", _D * 10), ("h", _D), ("err_old", _D),
+        ("duty1", _D), ("duty2", _D), ("torque1", _D), ("torque2", _D),
+        ("pivot_sense", _D), ("pivot_x", _D), ("pivot_y", _D),
+        ("dref", _D * 3), ("offsets", (_D * 2) * 4), ("warm", _D * 3),
+        ("burst_t0", _D), ("pivot_time_s", _D), ("stick_time_s", _D),
+        ("max_capture_m_s", _D), ("min_normal_n", _D), ("error_t", _D), ("error_value", _D),
+        ("burst_n0", _I64), ("captures", _I64), ("grazes", _I64), ("pivots", _I64),
+        ("transition_count", _I64), ("steps", _I64), ("rejected", _I64), ("max_steps", _I64),
+        ("k1_valid", _I32), ("mode", _I32), ("needs_resolve", _I32), ("pivot", _I32),
+        ("warm_valid", _I32), ("gauge_foot", _I32), ("n_fresh", _I32),
+        ("graze_pending", _I32), ("error", _I32),
+    ]  # fmt: skip
+
+
+def to_struct(c: PlanarConstants) -> ConstantsStruct:
+    """The C struct holding the constants ``c``."""
+    st = ConstantsStruct()
+    for f in dataclasses.fields(PlanarConstants):
+        value = getattr(c, f.name)
+        if f.metadata.get("shape"):
+            _fill(getattr(st, f.name), value)
+        else:
+            setattr(st, f.name, value)
+    return st
+
+
+def _fill(array: Any, value: Any) -> None:
+    for i, v in enumerate(value):
+        if isinstance(v, tuple):
+            _fill(array[i], v)
+        else:
+            array[i] = v
+
+
+# the error codes of planar_advance (enum E_* in planar_native.c)
+E_OK, E_SINGULAR, E_SINGULAR_PIVOT, E_LIFT_OFF, E_STEP_LIMIT, E_ZENO, E_UNDERFLOW = range(7)
+
+
+def error_message(run: RunStruct) -> str:
+    """The ModelError text of the code the C engine returned, worded as the Python engine's."""
+    code, t, value = run.error, run.error_t, run.error_value
+    if code == E_SINGULAR:
+        return "planar model: singular equations of motion"
+    if code == E_SINGULAR_PIVOT:
+        return "planar model: singular equations of motion (pivot)"
+    if code == E_LIFT_OFF:
+        return lift_off_message(t, value)
+    if code == E_STEP_LIMIT:
+        return step_limit_message(t, int(value))
+    if code == E_ZENO:
+        return zeno_message(t)
+    if code == E_UNDERFLOW:
+        return underflow_message(t)
+    return f"planar model: the native engine failed with code {code}"
 
 
 _lib: ctypes.CDLL | None = None
@@ -67,98 +130,144 @@ def library() -> ctypes.CDLL | None:
     missing = [] if shutil.which("gcc") else ["gcc"]
     try:
         lib = ctypes.CDLL(
-            str(
-                build_library(
-                    SOURCE, "eccbridge-planar", command, "the planar model's native step", missing
-                )
-            )
+            str(build_library(SOURCE, "eccbridge-planar", command, "the planar engine", missing))
         )
     except (NativeBuildError, OSError) as exc:
-        log.info("planar model: using the Python step (%s)", exc)
+        log.info("planar model: using the Python engine (%s)", exc)
         return None
-    ptr = ctypes.POINTER(_D)
-    lib.planar_step.argtypes = [ctypes.POINTER(PlanarStruct), ptr, _D, ptr, ptr, ptr, ptr, ptr]
-    lib.planar_step.restype = ctypes.c_int
-    lib.planar_rhs.argtypes = [ctypes.POINTER(PlanarStruct), ptr, ptr]
-    lib.planar_rhs.restype = ctypes.c_int
-    lib.planar_contact.argtypes = [ctypes.POINTER(PlanarStruct), ptr, ptr]
-    lib.planar_contact.restype = ctypes.c_int
+    cp, rp, dp = ctypes.POINTER(ConstantsStruct), ctypes.c_void_p, ctypes.POINTER(_D)
+    lib.planar_init.argtypes = [rp, cp, _D, dp, _I64]
+    lib.planar_init.restype = None
+    lib.planar_advance.argtypes = [rp]
+    lib.planar_advance.restype = ctypes.c_int
+    lib.planar_contact_forces.argtypes = [rp, dp]
+    lib.planar_contact_forces.restype = ctypes.c_int
+    lib.planar_deriv.argtypes = [rp, dp, dp]
+    lib.planar_deriv.restype = ctypes.c_int
+    lib.planar_trial.argtypes = [rp, _D, dp, dp, dp]
+    lib.planar_trial.restype = ctypes.c_int
+    lib.planar_layout.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_size_t)]
+    lib.planar_layout.restype = ctypes.c_size_t
+    lib.planar_mode_code.argtypes = [ctypes.c_int]
+    lib.planar_mode_code.restype = ctypes.c_int
     _lib = lib
     return lib
 
 
-class NativeStep:
-    """One rig's C step: its constants in a :class:`PlanarStruct` and the I/O buffers."""
+class NativeEngine:
+    """A planar rig's state and its advance in C; the interface of the Python engine."""
 
-    def __init__(self, lib: ctypes.CDLL, rig: PlanarRig) -> None:
-        self._fn = lib.planar_step
-        self._rhs_fn = lib.planar_rhs
-        self._contact_fn = lib.planar_contact
-        self._contact = (_D * 8)()
-        st = PlanarStruct()
-        for name, value in zip(_CONSTS, rig._consts, strict=True):
-            setattr(st, name, value)
-        st.mu, st.k_damp = rig._mu, rig._k_damp
-        st.mga1, st.mga2, st.j1, st.j2 = rig._mga1, rig._mga2, rig._j1, rig._j2
-        for j, row in enumerate(rig._feet_w):
-            for i, v in enumerate(row):
-                st.feet_w[j][i] = v
-        for j, senses in enumerate(rig._pivot_sums):
-            for k, sums in enumerate(senses):
-                for i, v in enumerate(sums):
-                    st.pivot_sums[j][k][i] = v
-        st.v_reg, st.atol, st.rtol = rig._v_reg, rig._atol, rig._rtol
-        st.xi, st.r_feet = rig._xi, rig._r_feet
-        st.sc_pos, st.sc_ang = rig._sc_fixed[0], rig._sc_fixed[2]
-        self.struct = st
-        self._ref = ctypes.byref(st)
-        self._y = (_D * 10)()
-        self._k1 = (_D * 10)()
-        self._y5 = (_D * 10)()
-        self._k7 = (_D * 10)()
-        self._stages = (_D * 50)()
-        self._err = _D()
-        self._err_ref = ctypes.byref(self._err)
+    def __init__(
+        self,
+        lib: ctypes.CDLL,
+        c: PlanarConstants,
+        t: float,
+        y: list[float],
+        max_steps: int | None = None,
+    ) -> None:
+        self.c = c
+        self.lib = lib
+        self.consts = to_struct(c)
+        self.run = RunStruct()
+        self.addr = ctypes.addressof(self.run)
+        """The run's address, the C functions' first argument."""
+        self._advance = lib.planar_advance
+        self._out = (_D * 6)()
+        self._y = memoryview(self.run.y).cast("B").cast("d")  # tolist() is the fast copy
+        lib.planar_init(
+            self.addr, ctypes.byref(self.consts), t, (_D * 10)(*y),
+            -1 if max_steps is None else max_steps,
+        )  # fmt: skip
 
-    def set_regularisation(self, offsets: tuple[tuple[float, float], ...]) -> None:
-        """The slide's per-foot regularisation offsets (``PlanarRig._reg_feet``)."""
-        for j, (ox, oy) in enumerate(offsets):
-            self.struct.reg_feet[j][0] = ox
-            self.struct.reg_feet[j][1] = oy
+    def _check(self, code: int) -> None:
+        if code != E_OK:
+            raise ModelError(error_message(self.run))
 
-    def sync(self, rig: PlanarRig) -> None:
-        """The mode and the motors' torques, which change between steps."""
-        st = self.struct
-        st.torque1, st.torque2 = rig._torque1, rig._torque2
-        st.mode = 0 if rig._stick else 2 if rig._pivot >= 0 else 1
-        st.pivot = max(rig._pivot, 0)
-        st.pivot_sense = rig._pivot_sense
-        st.pivot_x, st.pivot_y = rig._pivot_xy
+    def advance(self, t_end: float, d1: float, d2: float, budget: int | None = None) -> None:
+        """Integrate to ``t_end`` at the duties; ``budget`` bounds this call's steps."""
+        run = self.run
+        run.req_t_end, run.req_duty1, run.req_duty2 = t_end, d1, d2
+        run.req_budget = -1 if budget is None else budget
+        if self._advance(self.addr):
+            raise ModelError(error_message(run))
 
-    def step(
-        self, y: list[float], h: float, k1: list[float]
-    ) -> tuple[list[float], list[float], float, list[float]] | None:
-        """``(y5, k7, err, stages)`` of one step, or None if the equations were singular."""
-        self._y[:] = cast(_Floats, y)
-        self._k1[:] = cast(_Floats, k1)
-        if self._fn(
-            self._ref, self._y, h, self._k1, self._y5, self._k7, self._stages, self._err_ref
-        ):
-            return None
-        return self._y5[:], self._k7[:], self._err.value, self._stages[:]
+    def contact_forces(self) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
+        """The normal forces and the total friction (body axes) the mode requires now."""
+        out = self._out
+        self._check(self.lib.planar_contact_forces(self.addr, out))
+        return (out[0], out[1], out[2], out[3]), (out[4], out[5])
 
-    def contact(self, y: list[float]) -> list[float] | None:
-        """Slip or pivot at ``y``: ``[N_0..N_3, f_jx, f_jy, Fx, Fy]`` (body axes; f_j: the
-        pivot foot's friction, F: the total friction), None if singular."""
-        self._y[:] = cast(_Floats, y)
-        if self._contact_fn(self._ref, self._y, self._contact):
-            return None
-        return self._contact[:]
+    def wheel_angles(self) -> tuple[float, float]:
+        """``(phi1, phi2)`` now."""
+        y = self.run.y
+        return y[6], y[8]
 
-    def rhs(self, y: list[float]) -> list[float] | None:
-        """The derivative at ``y`` in the current mode (for tests), None if singular."""
-        self._y[:] = cast(_Floats, y)
-        out = (_D * 10)()
-        if self._rhs_fn(self._ref, self._y, out):
-            return None
-        return out[:]
+    # the state and counters, named as the Python engine's attributes
+
+    @property
+    def t(self) -> float:
+        return float(self.run.t)
+
+    @property
+    def y(self) -> list[float]:
+        return self._y.tolist()  # type: ignore[return-value]
+
+    @property
+    def mode(self) -> int:
+        return int(self.run.mode)
+
+    @property
+    def pivot(self) -> int:
+        return int(self.run.pivot)
+
+    @property
+    def pivot_sense(self) -> float:
+        return float(self.run.pivot_sense)
+
+    @property
+    def torque1(self) -> float:
+        return float(self.run.torque1)
+
+    @property
+    def torque2(self) -> float:
+        return float(self.run.torque2)
+
+    @property
+    def steps(self) -> int:
+        return int(self.run.steps)
+
+    @property
+    def rejected(self) -> int:
+        return int(self.run.rejected)
+
+    @property
+    def transition_count(self) -> int:
+        return int(self.run.transition_count)
+
+    @property
+    def pivots(self) -> int:
+        return int(self.run.pivots)
+
+    @property
+    def grazes(self) -> int:
+        return int(self.run.grazes)
+
+    @property
+    def captures(self) -> int:
+        return int(self.run.captures)
+
+    @property
+    def stick_time_s(self) -> float:
+        return float(self.run.stick_time_s)
+
+    @property
+    def pivot_time_s(self) -> float:
+        return float(self.run.pivot_time_s)
+
+    @property
+    def max_capture_m_s(self) -> float:
+        return float(self.run.max_capture_m_s)
+
+    @property
+    def min_normal_n(self) -> float:
+        return float(self.run.min_normal_n)

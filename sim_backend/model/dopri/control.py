@@ -53,10 +53,13 @@ class StepControl:
         fac = SHRINK_MIN if err != err else max(SHRINK_MIN, SAFETY * err**-0.2)
         self.h = h * fac
         if self.h < 64.0 * EPS * max(1.0, abs(t)):
-            raise ModelError(
-                f"step size underflow at t = {t:.6f} s: the equations are stiff or singular here"
-            )
+            raise ModelError(underflow_message(t))
         return self.h
+
+
+def underflow_message(t: float) -> str:
+    """The ModelError text of a step size that fell below rounding at t."""
+    return f"step size underflow at t = {t:.6f} s: the equations are stiff or singular here"
 
 
 def integrate_plain(
