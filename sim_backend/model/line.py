@@ -565,7 +565,8 @@ class LineRig:
                     self._next_left = end[:4]
                     return _NO_EVENT
                 hit, top = dip
-            self._accept(locate(self._stick_function(hit), self._trial, st, left[hit], top), None)
+            g, slope = self._stick_function(hit)
+            self._accept(locate(g, self._trial, st, left[hit], top, slope), None)
             if self._normal(self._y[_IP], self._y[_IW], self._k1[_IW]) <= 0.0:  # type: ignore[index]
                 self._fail_lift_off(self._t)
             self._switch(-1 if hit == 0 else 1)
@@ -604,19 +605,26 @@ class LineRig:
             )
             if top is None:
                 return _NO_EVENT
-        self._accept(locate(lambda y: s * y[_IV], self._trial, st, s * self._y[_IV], top), None)
+        ev = locate(
+            lambda y: s * y[_IV], self._trial, st, s * self._y[_IV], top, lambda r: s * r.k7[_IV]
+        )
+        self._accept(ev, None)
         self._y[_IV] = 0.0
         self._resolve_at_rest()
         return _EVENT
 
-    def _stick_function(self, which: int) -> Callable[[Vec], float]:
-        """Stick switching function ``which`` (0: mu*N - F, 1: mu*N + F) of a state."""
+    def _stick_function(self, which: int) -> tuple[Callable[[Vec], float], Callable[[Step], float]]:
+        """Stick switching function ``which`` (0: mu*N - F, 1: mu*N + F) of a state, and its
+        time derivative at a step's end."""
 
         def g(y: Vec) -> float:
             ph, om = y[_IP], y[_IW]
             return self._stick_values(ph, om, self._acc(ph, om)[1])[which]
 
-        return g
+        def slope(r: Step) -> float:
+            return self._stick_values(r.y[_IP], r.y[_IW], r.k7[_IW])[which + 2]
+
+        return g, slope
 
     def _stick_dip(
         self,

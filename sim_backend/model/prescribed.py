@@ -349,7 +349,7 @@ class PrescribedRig:
                     )  # fmt: skip
                     stop = top is not None
             if stop:
-                st = locate(lambda y: s * y[1], trial, st, s * self._v, top)
+                st = locate(lambda y: s * y[1], trial, st, s * self._v, top, lambda r: s * r.k7[1])
             self._samples_until(self._t + st.h, st)
             self._t = self._t + st.h if stop or not truncated else t_end
             self._x, self._v = st.y

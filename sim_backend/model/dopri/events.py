@@ -5,7 +5,8 @@ A model's switching function ``g`` is positive while its mode lasts (``s*v`` in 
 ``mu*N - |F|`` in stick, ...). When a step ends with ``g <= 0`` the event lies inside it;
 :func:`locate` finds the step length at which it happens, first on the step's continuous
 extension (no Runge-Kutta steps), then with real steps in a narrow bracket around that guess,
-until the bracket is a few ulps of t wide. The step returned ends *just past* the root
+until the bracket is a few ulps of t wide (Newton's method instead where the function's slope is
+known in closed form). The step returned ends *just past* the root
 (``g <= 0`` there), so the new mode starts on the discrete solution itself, on the switching
 surface to rounding. A function that dips below zero and comes back within one step has the
 same sign at both ends; :func:`find_dip` screens for that from the end values and slopes.
@@ -57,13 +58,17 @@ def locate(
     full: Step,
     g0: float,
     hi: Step | None = None,
+    slope: Callable[[Step], float] | None = None,
 ) -> Step:
     """The step from ``full``'s start that ends just past the first zero of ``g``.
 
     ``g0 = g(full.y0) > 0``; ``hi`` (default ``full``) is a step from the same start with
     ``g(hi.y) <= 0``; ``trial(h)`` takes a real step of length h. The first guess is the root
-    on ``full``'s continuous extension; real steps then narrow a bracket of 1e-6 of the step
-    around it (or the whole bracket, if that does not hold the root) to 8 ulps of t.
+    on ``full``'s continuous extension. Without ``slope``, real steps then narrow a bracket of
+    1e-6 of the step around it (or the whole bracket, if that does not hold the root) by
+    Illinois to 8 ulps of t. With ``slope`` (g's time derivative at a step's end, known in
+    closed form) Newton's method on the step length refines the guess instead, kept inside the
+    bracket, which saves two or three steps per event.
     """
     top = full if hi is None else hi
     h_full = full.h
@@ -71,10 +76,15 @@ def locate(
     h_hi, ghi = top.h, g(top.y)
     best = top
     gb = min(ghi, g(full.at(h_hi)))
+    guess = h_hi
     if gb <= 0.0:
-        b = illinois(lambda tau: g(full.at(tau)), 0.0, glo, h_hi, gb, 1e-9 * h_full, 60)[2]
+        guess = illinois(lambda tau: g(full.at(tau)), 0.0, glo, h_hi, gb, 1e-9 * h_full, 60)[2]
+    tol = 8.0 * EPS * max(1.0, abs(full.t) + h_full)
+    if slope is not None:
+        return _newton(g, slope, trial, guess, h_hi, best, tol)
+    if gb <= 0.0:
         d = 1e-6 * h_full
-        for edge in (max(lo, b - d), min(h_hi, b + d)):
+        for edge in (max(lo, guess - d), min(h_hi, guess + d)):
             if lo < edge < h_hi:
                 st = trial(edge)
                 ge = g(st.y)
@@ -90,9 +100,41 @@ def locate(
         steps[hh] = st
         return g(st.y)
 
-    tol = 8.0 * EPS * max(1.0, abs(full.t) + h_full)
     h_root = illinois(on_step, lo, glo, h_hi, ghi, tol)[2]
     return steps[h_root]
+
+
+def _newton(
+    g: Callable[[Vec], float],
+    slope: Callable[[Step], float],
+    trial: Callable[[float], Step],
+    h: float,
+    h_hi: float,
+    best: Step,
+    tol: float,
+) -> Step:
+    """Safeguarded Newton on the step length from ``h`` in ``(0, h_hi]`` (``best``: the step
+    of length h_hi, g <= 0 there): the step that ends within ``tol`` past the root."""
+    h_lo = 0.0
+    for _ in range(40):
+        st = trial(h)
+        gv = g(st.y)
+        if gv <= 0.0:
+            h_hi, best = h, st
+        else:
+            h_lo = h
+        if gv == 0.0 or h_hi - h_lo <= tol:
+            break
+        dg = slope(st)
+        nxt = h - gv / dg if dg != 0.0 else -1.0
+        if abs(nxt - h) <= tol:
+            if gv <= 0.0:
+                break  # the root is within tol before this end
+            nxt = h + tol  # within tol after it: step just past
+        if not h_lo < nxt < h_hi:
+            nxt = 0.5 * (h_lo + h_hi)
+        h = nxt
+    return best
 
 
 def hermite_minimum(
