@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
+from functools import partial
 
 import pytest
 
@@ -96,13 +98,16 @@ def test_projection_puts_the_end_on_the_constraint() -> None:
     assert st.k7 == f(0.5, st.y)  # the last stage is taken on the constraint
 
 
+def _tolerance(n: int, _y0: Vec, _y1: Vec) -> list[float]:
+    return [1e-8] * n
+
+
 def test_steppers_of_every_size_agree_and_time_enters() -> None:
     def f(t: float, y: Vec) -> Vec:
         return [math.cos(t) for _ in y]  # y_i = sin t exactly, from y_i(0) = 0
 
     for n in (1, 3, 10):
-        tol = [1e-8] * n
-        st = stepper(n)(f, 0.0, [0.0] * n, 0.1, f(0.0, [0.0] * n), lambda a, b, t=tol: t, None)
+        st = stepper(n)(f, 0.0, [0.0] * n, 0.1, f(0.0, [0.0] * n), partial(_tolerance, n), None)
         assert st.y == pytest.approx([math.sin(0.1)] * n, abs=1e-12)
     assert stepper(3) is stepper(3)
 
@@ -202,6 +207,14 @@ def test_locate_inside_a_shorter_bracket() -> None:
     assert t0 + ev.h == pytest.approx(math.pi / 3, abs=1e-9) and g(ev.y) <= 0.0
 
 
+Pair = tuple[float, float]
+Triple = tuple[float, float, Step]
+
+
+def _parabola(depth: float, y: float) -> Pair:
+    return (y - 0.5) ** 2 - depth, 2.0 * (y - 0.5)
+
+
 def test_find_dip_finds_a_graze_and_only_a_graze() -> None:
     # y' = 1 from 0: g = (y - 0.5)**2 - depth dips below 0 around t = 0.5 only if depth > 0
     def f(_t: float, y: Vec) -> Vec:
@@ -212,19 +225,19 @@ def test_find_dip_finds_a_graze_and_only_a_graze() -> None:
 
     full = trial(1.0)
     for depth, found in ((1e-4, True), (-1e-4, False)):
+        g = partial(_parabola, depth)
 
-        def g(y: float, depth: float = depth) -> tuple[float, float]:
-            return (y - 0.5) ** 2 - depth, 2.0 * (y - 0.5)
+        def on_extension(tau: float, g: Callable[[float], tuple[float, float]] = g) -> Pair:
+            return g(full.at(tau)[0])
 
-        def on_step(tau: float, g: object = g) -> tuple[float, float, Step]:
+        def on_step(tau: float, g: Callable[[float], tuple[float, float]] = g) -> Triple:
             st = trial(tau)
-            value, slope = g(st.y[0])  # type: ignore[operator]
+            value, slope = g(st.y[0])
             return value, slope, st
 
         ends = g(0.0), g(1.0)
         dip = find_dip(
-            1.0, ends[0][0], ends[1][0], ends[0][1], ends[1][1],
-            lambda tau, g=g: g(full.at(tau)[0]), on_step,
+            1.0, ends[0][0], ends[1][0], ends[0][1], ends[1][1], on_extension, on_step
         )  # fmt: skip
         assert (dip is not None) is found
         if dip is not None:
