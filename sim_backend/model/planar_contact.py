@@ -152,6 +152,10 @@ class PlanarEngine:
         project = self.project if self.mode is PlanarMode.PIVOT else None
         return self._step_fn(self.deriv, self.t, self.y, h, self.k1, self.tol, project)
 
+    def time_and_state(self) -> list[float]:
+        """``[t, *y]`` now."""
+        return [self.t, *self.y]
+
     def wheel_angles(self) -> tuple[float, float]:
         """``(phi1, phi2)`` now."""
         return self.y[6], self.y[8]

@@ -31,9 +31,9 @@ typedef struct {
 
 typedef struct {
     const PlanarConstants *c;
-    /* the arguments of planar_advance (one pointer argument: a foreign call from Python costs
-     * more with every argument) */
-    double req_t_end, req_duty1, req_duty2;
+    /* the arguments of planar_advance that seldom change, set by Python when they do (a
+     * foreign call from Python costs more with every argument) */
+    double req_duty1, req_duty2;
     int64_t req_budget;
     double t, y[10], k1[10];
     double h, err_old; /* the step-size controller */
@@ -1189,14 +1189,14 @@ void planar_init(PlanarRun *r, const PlanarConstants *c, double t, const double 
     }
 }
 
-/* PlanarEngine.advance: to req_t_end at the duties, at most req_budget steps (< 0: no
+/* PlanarEngine.advance: to t_end at the duties req_duty1/2, at most req_budget steps (< 0: no
  * bound). Returns 0, or an error code (E_*) with r->error_t and r->error_value set. */
-int planar_advance(PlanarRun *r)
+int planar_advance(PlanarRun *r, double t_end)
 {
     Ctx X;
     X.c = r->c;
     X.r = r;
-    double t_end = r->req_t_end, d1 = r->req_duty1, d2 = r->req_duty2;
+    double d1 = r->req_duty1, d2 = r->req_duty2;
     int64_t budget = r->req_budget;
     r->error = E_OK;
     if (setjmp(X.jb))
@@ -1335,8 +1335,8 @@ size_t planar_layout(int which, size_t *off)
         return sizeof(PlanarConstants);
     }
     size_t o[] = {
-        OFF(PlanarRun, c), OFF(PlanarRun, req_t_end), OFF(PlanarRun, req_duty1),
-        OFF(PlanarRun, req_duty2), OFF(PlanarRun, req_budget), OFF(PlanarRun, t), OFF(PlanarRun, y), OFF(PlanarRun, k1), OFF(PlanarRun, h),
+        OFF(PlanarRun, c), OFF(PlanarRun, req_duty1), OFF(PlanarRun, req_duty2),
+        OFF(PlanarRun, req_budget), OFF(PlanarRun, t), OFF(PlanarRun, y), OFF(PlanarRun, k1), OFF(PlanarRun, h),
         OFF(PlanarRun, err_old), OFF(PlanarRun, duty1), OFF(PlanarRun, duty2),
         OFF(PlanarRun, torque1), OFF(PlanarRun, torque2), OFF(PlanarRun, pivot_sense),
         OFF(PlanarRun, pivot_x), OFF(PlanarRun, pivot_y), OFF(PlanarRun, dref),

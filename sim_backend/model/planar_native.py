@@ -57,7 +57,7 @@ class RunStruct(ctypes.Structure):
 
     _fields_ = [
         ("c", ctypes.c_void_p),
-        ("req_t_end", _D), ("req_duty1", _D), ("req_duty2", _D), ("req_budget", _I64),
+        ("req_duty1", _D), ("req_duty2", _D), ("req_budget", _I64),
         ("t", _D), ("y", _D * 10), ("k1", _D * 10), ("h", _D), ("err_old", _D),
         ("duty1", _D), ("duty2", _D), ("torque1", _D), ("torque2", _D),
         ("pivot_sense", _D), ("pivot_x", _D), ("pivot_y", _D),
@@ -138,7 +138,7 @@ def library() -> ctypes.CDLL | None:
     cp, rp, dp = ctypes.POINTER(ConstantsStruct), ctypes.c_void_p, ctypes.POINTER(_D)
     lib.planar_init.argtypes = [rp, cp, _D, dp, _I64]
     lib.planar_init.restype = None
-    lib.planar_advance.argtypes = [rp]
+    lib.planar_advance.argtypes = [rp, _D]
     lib.planar_advance.restype = ctypes.c_int
     lib.planar_contact_forces.argtypes = [rp, dp]
     lib.planar_contact_forces.restype = ctypes.c_int
@@ -173,7 +173,11 @@ class NativeEngine:
         """The run's address, the C functions' first argument."""
         self._advance = lib.planar_advance
         self._out = (_D * 6)()
-        self._y = memoryview(self.run.y).cast("B").cast("d")  # tolist() is the fast copy
+        # t and y are neighbours in the struct: one view of both, whose tolist() is fast
+        t_and_y = (_D * 11).from_buffer(self.run, RunStruct.t.offset)
+        self._ty = memoryview(t_and_y).cast("B").cast("d")
+        self._y = self._ty[1:]
+        self._request = (0.0, 0.0, -1)  # req_duty1, req_duty2, req_budget
         lib.planar_init(
             self.addr, ctypes.byref(self.consts), t, (_D * 10)(*y),
             -1 if max_steps is None else max_steps,
@@ -185,11 +189,17 @@ class NativeEngine:
 
     def advance(self, t_end: float, d1: float, d2: float, budget: int | None = None) -> None:
         """Integrate to ``t_end`` at the duties; ``budget`` bounds this call's steps."""
-        run = self.run
-        run.req_t_end, run.req_duty1, run.req_duty2 = t_end, d1, d2
-        run.req_budget = -1 if budget is None else budget
-        if self._advance(self.addr):
-            raise ModelError(error_message(run))
+        request = (d1, d2, -1 if budget is None else budget)
+        if request != self._request:
+            run = self.run
+            run.req_duty1, run.req_duty2, run.req_budget = request
+            self._request = request
+        if self._advance(self.addr, t_end):
+            raise ModelError(error_message(self.run))
+
+    def time_and_state(self) -> list[float]:
+        """``[t, *y]`` now, in one copy."""
+        return self._ty.tolist()  # type: ignore[return-value]
 
     def contact_forces(self) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
         """The normal forces and the total friction (body axes) the mode requires now."""
