@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, Generic, NamedTuple, TypeVar
 
 from eccbridge.errors import UsageError
 
@@ -43,6 +43,21 @@ from .planar_params import PlanarParams
 __all__ = ["PlanarMode", "PlanarRig", "PlanarState", "PlanarTrajectory"]
 
 _MODES = tuple(PlanarMode)  # by code
+T = TypeVar("T")
+
+
+class _EngineValue(Generic[T]):
+    """A read-only attribute of the rig that is its engine's attribute of the same name."""
+
+    def __init__(self, doc: str) -> None:
+        self.__doc__ = doc
+        self._name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._name = name
+
+    def __get__(self, rig: Any, owner: Any = None) -> T:
+        return getattr(rig.engine, self._name)  # type: ignore[no-any-return]
 
 
 class PlanarState(NamedTuple):
@@ -220,52 +235,21 @@ class PlanarRig:
 
     # ------------------------------------------------------------------ the engine's counters
 
-    @property
-    def steps(self) -> int:
-        """Integrator steps taken (accepted and rejected, not those of event location)."""
-        return self.engine.steps
-
-    @property
-    def rejected(self) -> int:
-        """Steps rejected by the error control."""
-        return self.engine.rejected
-
-    @property
-    def transition_count(self) -> int:
-        """Mode changes so far."""
-        return self.engine.transition_count
-
-    @property
-    def pivots(self) -> int:
-        """Turns about one foot started."""
-        return self.engine.pivots
-
-    @property
-    def grazes(self) -> int:
-        """Motions from rest that did not develop (see docs/planar-model.md)."""
-        return self.engine.grazes
-
-    @property
-    def captures(self) -> int:
-        """Velocity-threshold captures of a slow foot or body."""
-        return self.engine.captures
-
-    @property
-    def stick_time_s(self) -> float:
-        """Time spent in stick."""
-        return self.engine.stick_time_s
-
-    @property
-    def pivot_time_s(self) -> float:
-        """Time spent turning about one foot."""
-        return self.engine.pivot_time_s
-
-    @property
-    def max_capture_m_s(self) -> float:
-        """The largest velocity dropped by a capture or a located stop."""
-        return self.engine.max_capture_m_s
-
-    @property
-    def min_normal_n(self) -> float:
-        """The lowest foot normal force seen."""
-        return self.engine.min_normal_n
+    steps: _EngineValue[int] = _EngineValue(
+        "Integrator steps taken (accepted and rejected, not those of event location)."
+    )
+    rejected: _EngineValue[int] = _EngineValue("Steps rejected by the error control.")
+    transition_count: _EngineValue[int] = _EngineValue("Mode changes so far.")
+    pivots: _EngineValue[int] = _EngineValue("Turns about one foot started.")
+    grazes: _EngineValue[int] = _EngineValue(
+        "Motions from rest that did not develop (see docs/planar-model.md)."
+    )
+    captures: _EngineValue[int] = _EngineValue(
+        "Velocity-threshold captures of a slow foot or body."
+    )
+    stick_time_s: _EngineValue[float] = _EngineValue("Time spent in stick.")
+    pivot_time_s: _EngineValue[float] = _EngineValue("Time spent turning about one foot.")
+    max_capture_m_s: _EngineValue[float] = _EngineValue(
+        "The largest velocity dropped by a capture or a located stop."
+    )
+    min_normal_n: _EngineValue[float] = _EngineValue("The lowest foot normal force seen.")

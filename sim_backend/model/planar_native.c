@@ -68,7 +68,10 @@ static void fail(Ctx *X, int code, double value)
     longjmp(X->jb, 1);
 }
 
-static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+static double dot3(const double *a, const double *b)
+{
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
 
 /* ================================================================== 2. equations */
 
@@ -1158,6 +1161,16 @@ static void after_slip_step(Ctx *X, const Step *st, int exact, double t_exact)
 
 /* ------------------------------------------------------------------ the entry points */
 
+/* The prologue of an entry point: the context, and where fail() lands (returning its code). */
+#define ENTER(run)                                                                               \
+    Ctx X;                                                                                       \
+    X.c = (run)->c;                                                                              \
+    X.r = (run);                                                                                 \
+    (run)->error = E_OK;                                                                         \
+    if (setjmp(X.jb))                                                                            \
+    return (run)->error
+
+
 /* PlanarEngine.__init__ */
 void planar_init(PlanarRun *r, const PlanarConstants *c, double t, const double *y,
                  int64_t max_steps)
@@ -1193,14 +1206,9 @@ void planar_init(PlanarRun *r, const PlanarConstants *c, double t, const double 
  * bound). Returns 0, or an error code (E_*) with r->error_t and r->error_value set. */
 int planar_advance(PlanarRun *r, double t_end)
 {
-    Ctx X;
-    X.c = r->c;
-    X.r = r;
+    ENTER(r);
     double d1 = r->req_duty1, d2 = r->req_duty2;
     int64_t budget = r->req_budget;
-    r->error = E_OK;
-    if (setjmp(X.jb))
-        return r->error;
     set_duties(&X, d1, d2);
     r->n_fresh = 0;
     int64_t limit = r->max_steps;
@@ -1255,12 +1263,7 @@ int planar_advance(PlanarRun *r, double t_end)
 int planar_contact_forces(PlanarRun *r, double *out)
 {
     const PlanarConstants *c = r->c;
-    Ctx X;
-    X.c = c;
-    X.r = r;
-    r->error = E_OK;
-    if (setjmp(X.jb))
-        return r->error;
+    ENTER(r);
     if (r->mode == STICK) {
         double wr[3];
         stick_load(&X, r->y, wr, out);
@@ -1283,24 +1286,14 @@ int planar_contact_forces(PlanarRun *r, double *out)
 /* For the tests: the derivative at y, and one step from the run's state (k1 = f there). */
 int planar_deriv(PlanarRun *r, const double *y, double *dy)
 {
-    Ctx X;
-    X.c = r->c;
-    X.r = r;
-    r->error = E_OK;
-    if (setjmp(X.jb))
-        return r->error;
+    ENTER(r);
     deriv(&X, y, dy);
     return E_OK;
 }
 
 int planar_trial(PlanarRun *r, double h, double *y5, double *stages, double *err)
 {
-    Ctx X;
-    X.c = r->c;
-    X.r = r;
-    r->error = E_OK;
-    if (setjmp(X.jb))
-        return r->error;
+    ENTER(r);
     deriv(&X, r->y, r->k1);
     r->k1_valid = 1;
     Step st;
@@ -1312,43 +1305,29 @@ int planar_trial(PlanarRun *r, double h, double *y5, double *stages, double *err
 }
 
 /* The layout of the two structs, for the check against Python's (sizeof, offsets). */
-#define OFF(T, f) offsetof(T, f)
+#define OC(f) offsetof(PlanarConstants, f)
+#define OR(f) offsetof(PlanarRun, f)
 size_t planar_layout(int which, size_t *off)
 {
     if (which == 0) {
         size_t o[] = {
-            OFF(PlanarConstants, m0), OFF(PlanarConstants, m1), OFF(PlanarConstants, m2),
-            OFF(PlanarConstants, a1), OFF(PlanarConstants, a2), OFF(PlanarConstants, g),
-            OFF(PlanarConstants, cx), OFF(PlanarConstants, cy), OFF(PlanarConstants, hc),
-            OFF(PlanarConstants, p1x), OFF(PlanarConstants, p1y), OFF(PlanarConstants, h1),
-            OFF(PlanarConstants, p2x), OFF(PlanarConstants, p2y), OFF(PlanarConstants, h2),
-            OFF(PlanarConstants, ic), OFF(PlanarConstants, mu), OFF(PlanarConstants, k_damp),
-            OFF(PlanarConstants, m0_torque), OFF(PlanarConstants, mga1),
-            OFF(PlanarConstants, mga2), OFF(PlanarConstants, j1), OFF(PlanarConstants, j2),
-            OFF(PlanarConstants, feet), OFF(PlanarConstants, feet_w),
-            OFF(PlanarConstants, pivot_sums), OFF(PlanarConstants, r_feet),
-            OFF(PlanarConstants, xi), OFF(PlanarConstants, v_reg), OFF(PlanarConstants, atol),
-            OFF(PlanarConstants, rtol), OFF(PlanarConstants, sc_pos),
-            OFF(PlanarConstants, sc_ang), OFF(PlanarConstants, max_step_s),
+            OC(m0), OC(m1), OC(m2), OC(a1), OC(a2), OC(g), OC(cx), OC(cy), OC(hc), OC(p1x),
+            OC(p1y), OC(h1), OC(p2x), OC(p2y), OC(h2), OC(ic), OC(mu), OC(k_damp), OC(m0_torque),
+            OC(mga1), OC(mga2), OC(j1), OC(j2), OC(feet), OC(feet_w), OC(pivot_sums), OC(r_feet),
+            OC(xi), OC(v_reg), OC(atol), OC(rtol), OC(sc_pos), OC(sc_ang), OC(max_step_s),
         };
         memcpy(off, o, sizeof o);
         return sizeof(PlanarConstants);
     }
     size_t o[] = {
-        OFF(PlanarRun, c), OFF(PlanarRun, req_duty1), OFF(PlanarRun, req_duty2),
-        OFF(PlanarRun, req_budget), OFF(PlanarRun, t), OFF(PlanarRun, y), OFF(PlanarRun, k1), OFF(PlanarRun, h),
-        OFF(PlanarRun, err_old), OFF(PlanarRun, duty1), OFF(PlanarRun, duty2),
-        OFF(PlanarRun, torque1), OFF(PlanarRun, torque2), OFF(PlanarRun, pivot_sense),
-        OFF(PlanarRun, pivot_x), OFF(PlanarRun, pivot_y), OFF(PlanarRun, dref),
-        OFF(PlanarRun, offsets), OFF(PlanarRun, warm), OFF(PlanarRun, burst_t0),
-        OFF(PlanarRun, pivot_time_s), OFF(PlanarRun, stick_time_s),
-        OFF(PlanarRun, max_capture_m_s), OFF(PlanarRun, min_normal_n), OFF(PlanarRun, error_t),
-        OFF(PlanarRun, error_value), OFF(PlanarRun, burst_n0), OFF(PlanarRun, captures),
-        OFF(PlanarRun, grazes), OFF(PlanarRun, pivots), OFF(PlanarRun, transition_count),
-        OFF(PlanarRun, steps), OFF(PlanarRun, rejected), OFF(PlanarRun, max_steps),
-        OFF(PlanarRun, k1_valid), OFF(PlanarRun, mode), OFF(PlanarRun, needs_resolve),
-        OFF(PlanarRun, pivot), OFF(PlanarRun, warm_valid), OFF(PlanarRun, gauge_foot),
-        OFF(PlanarRun, n_fresh), OFF(PlanarRun, graze_pending), OFF(PlanarRun, error),
+        OR(c), OR(req_duty1), OR(req_duty2), OR(req_budget), OR(t), OR(y), OR(k1), OR(h),
+        OR(err_old), OR(duty1), OR(duty2), OR(torque1), OR(torque2), OR(pivot_sense),
+        OR(pivot_x), OR(pivot_y), OR(dref), OR(offsets), OR(warm), OR(burst_t0),
+        OR(pivot_time_s), OR(stick_time_s), OR(max_capture_m_s), OR(min_normal_n),
+        OR(error_t), OR(error_value), OR(burst_n0), OR(captures), OR(grazes), OR(pivots),
+        OR(transition_count), OR(steps), OR(rejected), OR(max_steps), OR(k1_valid), OR(mode),
+        OR(needs_resolve), OR(pivot), OR(warm_valid), OR(gauge_foot), OR(n_fresh),
+        OR(graze_pending), OR(error),
     };
     memcpy(off, o, sizeof o);
     return sizeof(PlanarRun);

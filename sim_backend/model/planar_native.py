@@ -19,7 +19,7 @@ import logging
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from sim_backend.model.errors import ModelError
 from sim_backend.native import NativeBuildError, build_library
@@ -112,6 +112,22 @@ def error_message(run: RunStruct) -> str:
     if code == E_UNDERFLOW:
         return underflow_message(t)
     return f"planar model: the native engine failed with code {code}"
+
+
+T = TypeVar("T")
+
+
+class _RunValue(Generic[T]):
+    """A read-only attribute of the engine: the run struct's field of the same name."""
+
+    def __init__(self) -> None:
+        self._name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._name = name
+
+    def __get__(self, engine: Any, owner: Any = None) -> T:
+        return getattr(engine.run, self._name)  # type: ignore[no-any-return]
 
 
 _lib: ctypes.CDLL | None = None
@@ -215,69 +231,22 @@ class NativeEngine:
     # the state and counters, named as the Python engine's attributes
 
     @property
-    def t(self) -> float:
-        return float(self.run.t)
-
-    @property
     def y(self) -> list[float]:
         return self._y.tolist()  # type: ignore[return-value]
 
-    @property
-    def mode(self) -> int:
-        return int(self.run.mode)
-
-    @property
-    def pivot(self) -> int:
-        return int(self.run.pivot)
-
-    @property
-    def pivot_sense(self) -> float:
-        return float(self.run.pivot_sense)
-
-    @property
-    def torque1(self) -> float:
-        return float(self.run.torque1)
-
-    @property
-    def torque2(self) -> float:
-        return float(self.run.torque2)
-
-    @property
-    def steps(self) -> int:
-        return int(self.run.steps)
-
-    @property
-    def rejected(self) -> int:
-        return int(self.run.rejected)
-
-    @property
-    def transition_count(self) -> int:
-        return int(self.run.transition_count)
-
-    @property
-    def pivots(self) -> int:
-        return int(self.run.pivots)
-
-    @property
-    def grazes(self) -> int:
-        return int(self.run.grazes)
-
-    @property
-    def captures(self) -> int:
-        return int(self.run.captures)
-
-    @property
-    def stick_time_s(self) -> float:
-        return float(self.run.stick_time_s)
-
-    @property
-    def pivot_time_s(self) -> float:
-        return float(self.run.pivot_time_s)
-
-    @property
-    def max_capture_m_s(self) -> float:
-        return float(self.run.max_capture_m_s)
-
-    @property
-    def min_normal_n(self) -> float:
-        return float(self.run.min_normal_n)
+    t: _RunValue[float] = _RunValue()
+    mode: _RunValue[int] = _RunValue()
+    pivot: _RunValue[int] = _RunValue()
+    pivot_sense: _RunValue[float] = _RunValue()
+    torque1: _RunValue[float] = _RunValue()
+    torque2: _RunValue[float] = _RunValue()
+    steps: _RunValue[int] = _RunValue()
+    rejected: _RunValue[int] = _RunValue()
+    transition_count: _RunValue[int] = _RunValue()
+    pivots: _RunValue[int] = _RunValue()
+    grazes: _RunValue[int] = _RunValue()
+    captures: _RunValue[int] = _RunValue()
+    stick_time_s: _RunValue[float] = _RunValue()
+    pivot_time_s: _RunValue[float] = _RunValue()
+    max_capture_m_s: _RunValue[float] = _RunValue()
+    min_normal_n: _RunValue[float] = _RunValue()
