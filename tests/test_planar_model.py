@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from eccbridge.errors import UsageError
+from sim_backend.model import planar_equations as eqs
 from sim_backend.model.errors import ModelError
 from sim_backend.model.line import LineRig
 from sim_backend.model.params import Params
-from sim_backend.model import planar_equations as eqs
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState
 from sim_backend.model.planar_params import PlanarParams
 

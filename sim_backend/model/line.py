@@ -9,14 +9,17 @@ omega. The accelerations depend only on (phi, omega), the duty and the contact m
   with ``vdot = 0``: ``m1*a**2*phiddot = M - m1*a*g*sin(phi)``. The friction that keeps the case
   still is ``F = m1*a*(phiddot*cos(phi) - omega**2*sin(phi))`` and must stay within ``mu*N``.
 
-Integration is Dormand-Prince 5(4) written out on Python floats. Mode changes are events, each
-located on the *step length*: the step from the last accepted point is retaken with trial lengths
-(Newton on the switching function, started from the root of the step's continuous extension,
-safeguarded by a bracket) until the length is known to a few ulps of t. So the switch happens on
-the discrete solution itself, to machine precision, and the new mode starts exactly on the
-switching surface: ``v = 0`` exactly after slip->stick, ``|F| = mu*N`` to rounding at
+Integration is the core of :mod:`.dopri` (Dormand-Prince 5(4) on Python floats, PI step
+control); this module supplies the equations, the error scales and the switching functions. In
+stick the integrated state is only (phi, omega). Mode changes are events, each located on the
+*step length* (:func:`.dopri.locate`): the step from the last accepted point is retaken with
+trial lengths (Newton on the switching function, started from the root of the step's continuous
+extension, safeguarded by a bracket) until the length is known to a few ulps of t. So the
+switch happens on the discrete solution itself, to machine precision, and the new mode starts
+exactly on the switching surface: ``v = 0`` exactly after slip->stick, ``|F| = mu*N`` to rounding at
 stick->slip. Switching functions that cross zero and come back inside one step (grazing) are
-caught by a cubic Hermite test on their values and slopes at the step ends. There is no
+caught by a cubic Hermite test on their values and slopes at the step ends
+(:func:`.dopri.find_dip`). There is no
 regularisation: in stick x and v do not change at all.
 
 Domain checks: N <= 0 (lift-off, eq. 2) and Delta <= 0 (eq. 7, singular sliding equations) stop
