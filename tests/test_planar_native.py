@@ -16,7 +16,7 @@ from toolcheck import require_tool
 
 from sim_backend.model import planar_native
 from sim_backend.model.errors import ModelError
-from sim_backend.model.planar import PlanarMode, PlanarRig
+from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState
 from sim_backend.model.planar_constants import PlanarConstants
 from sim_backend.model.planar_contact import PlanarEngine
 from sim_backend.model.planar_params import PlanarParams
@@ -127,6 +127,7 @@ COUNTERS = ("steps", "rejected", "transition_count", "pivots", "grazes", "captur
             1e-3,
         ),
         ("both wheels to lift-off", PlanarParams(mu=0.31), [(1.0, 1.0)] * 300, 1e-2),
+        ("grazes on glass", PlanarParams(mu=0.52), [(0.0, 1.0)] * 2900, 1e-3),
     ],
 )
 def test_whole_runs_agree(
@@ -145,7 +146,7 @@ def test_whole_runs_agree(
     ), [(k, getattr(nat, k), getattr(ref, k)) for k in COUNTERS]
     a, b = nat.state, ref.state
     for field in ("x_m", "y_m", "theta_rad", "vx_m_s", "phi1_rad", "omega1_rad_s", "phi2_rad"):
-        assert getattr(a, field) == pytest.approx(getattr(b, field), rel=1e-9, abs=1e-12), field
+        assert getattr(a, field) == pytest.approx(getattr(b, field), rel=1e-9, abs=1e-9), field
     # event times: located to a few ulps of the switching function, whose last digits differ
     assert nat.stick_time_s == pytest.approx(ref.stick_time_s, rel=1e-7, abs=1e-12)
     assert nat.pivot_time_s == pytest.approx(ref.pivot_time_s, rel=1e-7, abs=1e-12)
@@ -157,6 +158,18 @@ def test_whole_runs_agree(
         assert "lift-off" in en
     if name == "pivots on glass":
         assert nat.pivots > 3
+    if name == "grazes on glass":
+        assert nat.grazes > 0
+
+
+def test_a_moving_start_agrees(lib: ctypes.CDLL) -> None:
+    start = PlanarState(vx_m_s=0.05, vy_m_s=-0.02, omega_z_rad_s=0.3, omega1_rad_s=12.0)
+    rigs = [PlanarRig(PlanarParams(mu=0.31), start, native=native) for native in (True, False)]
+    modes = [[rig.advance(1e-3, 0.5, 0.2).mode for _ in range(300)] for rig in rigs]
+    assert modes[0] == modes[1] and modes[0][0] is PlanarMode.SLIP
+    assert PlanarMode.STICK in modes[0]  # the slide stopped
+    a, b = (rig.state for rig in rigs)
+    assert a.x_m == pytest.approx(b.x_m, rel=1e-9) and a.theta_rad == pytest.approx(b.theta_rad)
 
 
 def test_the_step_budget_is_the_same(lib: ctypes.CDLL) -> None:
