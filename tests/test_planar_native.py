@@ -145,8 +145,13 @@ def test_whole_runs_agree(
         getattr(nat, k) == getattr(ref, k) for k in COUNTERS
     ), [(k, getattr(nat, k), getattr(ref, k)) for k in COUNTERS]
     a, b = nat.state, ref.state
-    for field in ("x_m", "y_m", "theta_rad", "vx_m_s", "phi1_rad", "omega1_rad_s", "phi2_rad"):
-        assert getattr(a, field) == pytest.approx(getattr(b, field), rel=1e-9, abs=1e-9), field
+    # the body to 1e-9 (relative) or 1e-12 m; the wheels below one step's tolerance, rtol*(|w|+1)
+    for field, floor in (
+        ("x_m", 1e-12), ("y_m", 1e-12), ("theta_rad", 1e-12), ("vx_m_s", 1e-12),
+        ("vy_m_s", 1e-12), ("omega_z_rad_s", 1e-12), ("phi1_rad", 1e-9), ("phi2_rad", 1e-9),
+        ("omega1_rad_s", 1e-8), ("omega2_rad_s", 1e-8),
+    ):  # fmt: skip
+        assert getattr(a, field) == pytest.approx(getattr(b, field), rel=1e-9, abs=floor), field
     # event times: located to a few ulps of the switching function, whose last digits differ
     assert nat.stick_time_s == pytest.approx(ref.stick_time_s, rel=1e-7, abs=1e-12)
     assert nat.pivot_time_s == pytest.approx(ref.pivot_time_s, rel=1e-7, abs=1e-12)
