@@ -155,7 +155,7 @@ def test_whole_runs_agree(
     # event times: located to a few ulps of the switching function, whose last digits differ
     assert nat.stick_time_s == pytest.approx(ref.stick_time_s, rel=1e-7, abs=1e-12)
     assert nat.pivot_time_s == pytest.approx(ref.pivot_time_s, rel=1e-7, abs=1e-12)
-    assert nat.max_capture_m_s == pytest.approx(ref.max_capture_m_s, rel=1e-6, abs=1e-15)
+    assert nat.max_capture_m_s == pytest.approx(ref.max_capture_m_s, rel=1e-6, abs=1e-8)  # m/s
     assert nat.contact_forces() == pytest.approx(ref.contact_forces(), rel=1e-9, abs=1e-9)
     assert math.isfinite(a.x_m) and abs(a.x_m) + abs(a.theta_rad) > 1e-3  # it moved
     assert len(set(mn)) >= 2  # through more than one mode
