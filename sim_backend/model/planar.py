@@ -155,8 +155,7 @@ class PlanarRig:
     @property
     def state(self) -> PlanarState:
         """The current state."""
-        e = self.engine
-        return PlanarState._make((*e.time_and_state(), _MODES[e.mode]))
+        return PlanarState._make(self.engine.snapshot())
 
     @property
     def wheel_angles(self) -> tuple[float, float]:
@@ -205,8 +204,8 @@ class PlanarRig:
             duty1 = check_duty(duty1)
         if not (type(duty2) is float and -1.0 <= duty2 <= 1.0):
             duty2 = check_duty(duty2)
-        e.advance(e.t + dt_s, duty1, duty2, max_steps)
-        return PlanarState._make((*e.time_and_state(), _MODES[e.mode]))
+        e.advance_by(dt_s, duty1, duty2, max_steps)
+        return PlanarState._make(e.snapshot())
 
     def run(
         self, duration_s: float, duty1: float, duty2: float = 0.0, rate_hz: float = 100.0

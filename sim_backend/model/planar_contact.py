@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 from sim_backend.model.errors import ModelError
 
@@ -152,9 +153,9 @@ class PlanarEngine:
         project = self.project if self.mode is PlanarMode.PIVOT else None
         return self._step_fn(self.deriv, self.t, self.y, h, self.k1, self.tol, project)
 
-    def time_and_state(self) -> list[float]:
-        """``[t, *y]`` now."""
-        return [self.t, *self.y]
+    def snapshot(self) -> list[Any]:
+        """``[t, *y, mode]`` now: the fields of a :class:`~.planar.PlanarState`."""
+        return [self.t, *self.y, self.mode]
 
     def wheel_angles(self) -> tuple[float, float]:
         """``(phi1, phi2)`` now."""
@@ -320,8 +321,9 @@ class PlanarEngine:
 
     # ------------------------------------------------------------------ the advance
 
-    def advance(self, t_end: float, d1: float, d2: float, budget: int | None = None) -> None:
-        """Integrate to ``t_end`` at the duties; ``budget`` bounds this call's steps."""
+    def advance_by(self, dt_s: float, d1: float, d2: float, budget: int | None = None) -> None:
+        """Integrate over ``dt_s`` at the duties; ``budget`` bounds this call's steps."""
+        t_end = self.t + dt_s
         self.set_duties(d1, d2)
         self.n_fresh = 0
         limit = self.max_steps

@@ -474,19 +474,29 @@ typedef struct {
     double t, h, err;
     double y0[N], y[N];
     double k[6][N]; /* k1, k3, k4, k5, k6, k7 */
+    /* the slip or pivot solution at y (from k7's evaluation): the events' normal forces and the
+     * pivot foot's friction without a second solve (Python solves again: the same numbers) */
+    Contact ct7;
+    double fj7[2];
 } Step;
 
-/* the right-hand side in the current mode (PlanarEngine.deriv) */
+/* the right-hand side in the current mode (PlanarEngine.deriv), and the contact of slip or
+ * pivot with the pivot foot's friction */
+static void deriv_contact(Ctx *X, const double *y, double *dy, Contact *ct, double *fj)
+{
+    if (X->r->mode == STICK)
+        stick_deriv(X, y, dy);
+    else if (X->r->mode == PIVOT)
+        pivot_solve(X, y, X->r->pivot, X->r->pivot_sense, dy, fj, ct);
+    else
+        slip_solve(X, y, dy, ct);
+}
+
 static void deriv(Ctx *X, const double *y, double *dy)
 {
     Contact ct;
     double fj[2];
-    if (X->r->mode == STICK)
-        stick_deriv(X, y, dy);
-    else if (X->r->mode == PIVOT)
-        pivot_solve(X, y, X->r->pivot, X->r->pivot_sense, dy, fj, &ct);
-    else
-        slip_solve(X, y, dy, &ct);
+    deriv_contact(X, y, dy, &ct, fj);
 }
 
 static void project(Ctx *X, double *y)
@@ -534,7 +544,7 @@ static void dopri_step(Ctx *X, double t, const double *y, double h, const double
     for (int i = 0; i < N; i++)
         st->y[i] = y[i] + h * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]);
     project(X, st->y);
-    deriv(X, st->y, k7);
+    deriv_contact(X, st->y, k7, &st->ct7, st->fj7);
     double sc[N];
     tol(X->c, y, sc);
     double err = 0.0;
@@ -946,7 +956,8 @@ static void after_pivot_step(Ctx *X, const Step *st, int exact, double t_exact)
     int j = R->pivot;
     double sense = R->pivot_sense, n[4];
     int turning = st->y[IW] * sense > 0.0;
-    int holds = pivot_margin(X, st->y, j, sense, n) >= 0.0;
+    contact_normals(X->c, &st->ct7, n); /* pivot_margin(st->y, j, sense) */
+    int holds = X->c->mu * n[j] - hypot(st->fj7[0], st->fj7[1]) >= 0.0;
     if (turning && holds) {
         check_lift(X, n);
         accept(X, st, exact, t_exact, 1);
@@ -972,10 +983,8 @@ static void after_pivot_step(Ctx *X, const Step *st, int exact, double t_exact)
             rest = 0;
         }
     }
-    double dy[N], fj[2];
-    Contact ct;
-    pivot_solve(X, ev.y, j, sense, dy, fj, &ct);
-    contact_normals(X->c, &ct, n);
+    double fj[2] = {ev.fj7[0], ev.fj7[1]}; /* pivot_solve(ev.y, j, sense) */
+    contact_normals(X->c, &ev.ct7, n);
     check_lift(X, n);
     accept(X, &ev, 0, 0.0, 0);
     R->n_fresh = 0;
@@ -989,14 +998,6 @@ static void after_pivot_step(Ctx *X, const Step *st, int exact, double t_exact)
         body_twist(R->y, tw);
         start_slide(X, tw, j, fj[0], fj[1]);
     }
-}
-
-static void slip_normals(Ctx *X, const double *y, double *n)
-{
-    double dy[N];
-    Contact ct;
-    slip_solve(X, y, dy, &ct);
-    contact_normals(X->c, &ct, n);
 }
 
 static int try_pivot(Ctx *X, int i)
@@ -1114,7 +1115,7 @@ static void after_slip_step(Ctx *X, const Step *st, int exact, double t_exact)
             feet_stop[n_stop++] = i;
     }
     if (!body_stops && n_stop == 0) {
-        slip_normals(X, st->y, n);
+        contact_normals(c, &st->ct7, n); /* slip_normals(st->y) */
         check_lift(X, n);
         accept(X, st, exact, t_exact, 1);
         R->n_fresh += 1;
@@ -1142,7 +1143,7 @@ static void after_slip_step(Ctx *X, const Step *st, int exact, double t_exact)
     }
     if (body_stops && which != -1 && h_body <= best.h * (1.0 + 1e-9))
         which = -1;
-    slip_normals(X, best.y, n);
+    contact_normals(c, &best.ct7, n); /* slip_normals(best.y) */
     check_lift(X, n);
     accept(X, &best, 0, 0.0, 0);
     R->n_fresh = 0;
@@ -1202,11 +1203,12 @@ void planar_init(PlanarRun *r, const PlanarConstants *c, double t, const double 
     }
 }
 
-/* PlanarEngine.advance: to t_end at the duties req_duty1/2, at most req_budget steps (< 0: no
+/* PlanarEngine.advance_by: over dt at the duties req_duty1/2, at most req_budget steps (< 0: no
  * bound). Returns 0, or an error code (E_*) with r->error_t and r->error_value set. */
-int planar_advance(PlanarRun *r, double t_end)
+int planar_advance(PlanarRun *r, double dt)
 {
     ENTER(r);
+    double t_end = r->t + dt;
     double d1 = r->req_duty1, d2 = r->req_duty2;
     int64_t budget = r->req_budget;
     set_duties(&X, d1, d2);

@@ -25,7 +25,7 @@ from sim_backend.model.errors import ModelError
 from sim_backend.native import NativeBuildError, build_library
 
 from .dopri.control import underflow_message
-from .planar_constants import PlanarConstants
+from .planar_constants import PlanarConstants, PlanarMode
 from .planar_contact import lift_off_message, step_limit_message, zeno_message
 
 log = logging.getLogger(__name__)
@@ -33,6 +33,7 @@ log = logging.getLogger(__name__)
 SOURCE = Path(__file__).with_name("planar_native.c")
 CFLAGS = ("-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared")
 
+_MODES = tuple(PlanarMode)  # by code
 _D = ctypes.c_double
 _I64 = ctypes.c_int64
 _I32 = ctypes.c_int32
@@ -193,7 +194,7 @@ class NativeEngine:
         t_and_y = (_D * 11).from_buffer(self.run, RunStruct.t.offset)
         self._ty = memoryview(t_and_y).cast("B").cast("d")
         self._y = self._ty[1:]
-        self._request = (0.0, 0.0, -1)  # req_duty1, req_duty2, req_budget
+        self._d1, self._d2, self._limit = 0.0, 0.0, -1  # req_duty1, req_duty2, req_budget
         lib.planar_init(
             self.addr, ctypes.byref(self.consts), t, (_D * 10)(*y),
             -1 if max_steps is None else max_steps,
@@ -203,19 +204,21 @@ class NativeEngine:
         if code != E_OK:
             raise ModelError(error_message(self.run))
 
-    def advance(self, t_end: float, d1: float, d2: float, budget: int | None = None) -> None:
-        """Integrate to ``t_end`` at the duties; ``budget`` bounds this call's steps."""
-        request = (d1, d2, -1 if budget is None else budget)
-        if request != self._request:
+    def advance_by(self, dt_s: float, d1: float, d2: float, budget: int | None = None) -> None:
+        """Integrate over ``dt_s`` at the duties; ``budget`` bounds this call's steps."""
+        limit = -1 if budget is None else budget
+        if d1 != self._d1 or d2 != self._d2 or limit != self._limit:
             run = self.run
-            run.req_duty1, run.req_duty2, run.req_budget = request
-            self._request = request
-        if self._advance(self.addr, t_end):
+            run.req_duty1, run.req_duty2, run.req_budget = d1, d2, limit
+            self._d1, self._d2, self._limit = d1, d2, limit
+        if self._advance(self.addr, dt_s):
             raise ModelError(error_message(self.run))
 
-    def time_and_state(self) -> list[float]:
-        """``[t, *y]`` now, in one copy."""
-        return self._ty.tolist()  # type: ignore[return-value]
+    def snapshot(self) -> list[Any]:
+        """``[t, *y, mode]`` now: the fields of a :class:`~.planar.PlanarState`, in one copy."""
+        values: list[Any] = self._ty.tolist()
+        values.append(_MODES[self.run.mode])
+        return values
 
     def contact_forces(self) -> tuple[tuple[float, float, float, float], tuple[float, float]]:
         """The normal forces and the total friction (body axes) the mode requires now."""
