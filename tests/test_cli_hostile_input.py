@@ -266,11 +266,6 @@ def test_the_campaign_defects_end_in_one_line(
     assert fragment in lines[-1], (what, lines[-1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="found by the hostile-input test: a denormal duty divides by zero in the planar "
-    "model's friction gauge (sim_backend/model/planar.py gauge); the model's to fix",
-)
 def test_sweep_with_a_denormal_duty_ends_in_one_line(tmp_path: Path) -> None:
     args = ["sweep", "--mu", "0.3", "--duty", "1e-300", "--wheel", "long", "--revs", "0.2",
             "--workers", "1", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip

@@ -260,3 +260,20 @@ def test_pivot_equations_against_a_full_linear_solve() -> None:
             assert dy[9] == pytest.approx(sol[4], rel=1e-9, abs=1e-9)
             assert (f_x, f_y) == pytest.approx((sol[5], sol[6]), rel=1e-9, abs=1e-9)
             assert sum(n) > 0.0
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_denormal_duty_is_a_load_like_any_other(native: bool) -> None:
+    # the gauge works on the wrench scaled to order 1 (found by the hostile-input test: a
+    # duty of 1e-300 divided by zero in Weiszfeld's iteration)
+    rig = PlanarRig(PlanarParams(mu=0.3), native=native)
+    st = rig.advance(0.5, 1e-300, -1e-310)
+    assert st.mode is PlanarMode.STICK and st.x_m == 0.0
+    assert 0.0 < abs(st.phi1_rad) < 1e-290
+    # and the same gauge scaled: homogeneous of degree one
+    n = (3.0, 3.0, 2.0, 2.0)
+    for scale in (1e-300, 1.0, 1e300):
+        gam, d = rig.gauge((0.4 * scale, 0.1 * scale, 0.02 * scale), n)
+        ref, d_ref = rig.gauge((0.4, 0.1, 0.02), n)
+        assert gam == pytest.approx(ref * scale, rel=1e-15)
+        assert d == pytest.approx(tuple(v / scale for v in d_ref), rel=1e-15)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import math
 
+from sim_backend.model.errors import ModelError
+
 from .planar_constants import PlanarConstants
 from .planar_equations import Normals, solve3
 
@@ -31,19 +33,44 @@ def gauge(
     """``(gamma, d, foot, warm)``: the load factor of ``wrench``, the minimising twist, the
     foot it turns about (or -1), and the warm start for the next call.
 
-    ``d`` (with ``d.w = 1``) minimises the friction power; Weiszfeld's iteratively reweighted
-    least squares from ``warm`` (the last minimiser). Each iterate's power is an upper bound of
-    the minimum, so gamma is approached from below. The four pivot twists (turns about one
-    foot, where h has kinks and Weiszfeld converges slowly) are evaluated exactly first.
+    ``d`` (with ``d.w = 1``) minimises the friction power (:func:`_minimise_power`). The gauge
+    is positively homogeneous, ``gamma(s*w) = s*gamma(w)`` with twist ``d(w)/s``, so the
+    minimisation runs on the wrench scaled by a power of two to order 1: that is exact (the
+    same digits as unscaled), and a load near the floats' underflow (a denormal duty) or
+    overflow cannot break the iteration.
+    """
+    wx, wy, wz = wrench
+    if wx == 0.0 and wy == 0.0 and wz == 0.0:
+        return 0.0, warm or (1.0, 0.0, 0.0), -1, warm
+    if c.mu == 0.0:
+        return math.inf, (wx, wy, wz / c.r_feet**2), -1, warm
+    e = math.frexp(max(abs(wx), abs(wy), abs(wz)))[1]
+    ldexp = math.ldexp
+    scaled = (ldexp(wx, -e), ldexp(wy, -e), ldexp(wz, -e))
+    warm_s = None if warm is None else (ldexp(warm[0], e), ldexp(warm[1], e), ldexp(warm[2], e))
+    gam_s, d_s, foot, warm_s = _minimise_power(c, scaled, normals, warm_s)
+    d = (ldexp(d_s[0], -e), ldexp(d_s[1], -e), ldexp(d_s[2], -e))
+    back = (ldexp(warm_s[0], -e), ldexp(warm_s[1], -e), ldexp(warm_s[2], -e))
+    return ldexp(gam_s, e), d, foot, back if all(math.isfinite(v) for v in back) else None
+
+
+def _minimise_power(
+    c: PlanarConstants,
+    wrench: tuple[float, float, float],
+    normals: Normals,
+    warm: Twist | None,
+) -> tuple[float, Twist, int, Twist]:
+    """``(gamma, d, foot, warm)`` of :func:`gauge` for a wrench of order 1.
+
+    Weiszfeld's iteratively reweighted least squares from ``warm`` (the last minimiser). Each
+    iterate's power is an upper bound of the minimum, so gamma is approached from below. The
+    four pivot twists (turns about one foot, where h has kinks and Weiszfeld converges slowly)
+    are evaluated exactly first.
     """
     wx, wy, wz = wrench
     mu = c.mu
     r2 = c.r_feet**2
     feet = c.feet
-    if wx == 0.0 and wy == 0.0 and wz == 0.0:
-        return 0.0, warm or (1.0, 0.0, 0.0), -1, warm
-    if mu == 0.0:
-        return math.inf, (wx, wy, wz / r2), -1, warm
     h_piv, d_piv, foot = math.inf, (0.0, 0.0, 0.0), -1
     for j, (jx, jy) in enumerate(feet):
         dw = jy * wx - jx * wy + wz
@@ -74,6 +101,8 @@ def gauge(
             g12 += cj * fx
         dn = solve3((g00, 0.0, g02, -wx), (0.0, g11, g12, -wy), (g02, g12, g22, -wz))
         dw = dn[0] * wx + dn[1] * wy + dn[2] * wz
+        if dw == 0.0 or not math.isfinite(dw):
+            raise ModelError("planar model: singular equations of motion")
         d = (dn[0] / dw, dn[1] / dw, dn[2] / dw)
         h = sum(
             mu * n * math.hypot(d[0] - fy * d[2], d[1] + fx * d[2])

@@ -333,27 +333,16 @@ static void pin_to_pivot(const PlanarConstants *c, double *y, int j, double pivo
 
 /* ================================================================== 3. gauge */
 
-/* gamma of the wrench; d: the minimising twist; sets the warm start and gauge_foot */
-static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
+/* _minimise_power: gamma of a wrench of order 1, d the minimising twist; `warm` (if
+ * warm_valid) the warm start, replaced by the new one; sets gauge_foot */
+static double minimise_power(Ctx *X, const double *wr, const double *n, double *warm,
+                             int warm_valid, double *d_out)
 {
     const PlanarConstants *c = X->c;
     PlanarRun *R = X->r;
     double wx = wr[0], wy = wr[1], wz = wr[2];
     double mu = c->mu;
     double r2 = c->r_feet * c->r_feet;
-    R->gauge_foot = -1;
-    if (wx == 0.0 && wy == 0.0 && wz == 0.0) {
-        if (R->warm_valid) {
-            memcpy(d_out, R->warm, sizeof R->warm);
-        } else {
-            d_out[0] = 1.0; d_out[1] = 0.0; d_out[2] = 0.0;
-        }
-        return 0.0;
-    }
-    if (mu == 0.0) {
-        d_out[0] = wx; d_out[1] = wy; d_out[2] = wz / r2;
-        return INFINITY;
-    }
     double h_piv = INFINITY, d_piv[3] = {0.0, 0.0, 0.0};
     int foot = -1;
     for (int j = 0; j < 4; j++) {
@@ -372,10 +361,10 @@ static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
         }
     }
     double d[3];
-    if (!R->warm_valid || R->warm[0] * wx + R->warm[1] * wy + R->warm[2] * wz <= 0.0) {
+    if (!warm_valid || warm[0] * wx + warm[1] * wy + warm[2] * wz <= 0.0) {
         d[0] = wx; d[1] = wy; d[2] = wz / r2;
     } else {
-        memcpy(d, R->warm, sizeof d);
+        memcpy(d, warm, sizeof d);
     }
     double h_old = INFINITY, h = INFINITY;
     for (int it = 0; it < 200; it++) {
@@ -396,6 +385,8 @@ static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
                rz[4] = {g02, g12, g22, -wz}, dn[3];
         solve3(X, r0, r1, rz, dn);
         double dw = dn[0] * wx + dn[1] * wy + dn[2] * wz;
+        if (dw == 0.0 || !isfinite(dw))
+            fail(X, E_SINGULAR, dw);
         d[0] = dn[0] / dw; d[1] = dn[1] / dw; d[2] = dn[2] / dw;
         h = 0.0;
         for (int i = 0; i < 4; i++) {
@@ -406,8 +397,7 @@ static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
             break;
         h_old = h;
     }
-    memcpy(R->warm, d, sizeof d);
-    R->warm_valid = 1;
+    memcpy(warm, d, sizeof d);
     if (h_piv <= h * (1.0 + 1e-9)) {
         memcpy(d_out, d_piv, sizeof d_piv);
         R->gauge_foot = foot;
@@ -415,6 +405,41 @@ static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
     }
     memcpy(d_out, d, sizeof d);
     return 1.0 / h;
+}
+
+/* gamma of the wrench, d the minimising twist; updates the warm start, sets gauge_foot
+ * (planar_gauge.gauge: the minimisation on the wrench scaled by a power of two to order 1) */
+static double gauge(Ctx *X, const double *wr, const double *n, double *d_out)
+{
+    PlanarRun *R = X->r;
+    double wx = wr[0], wy = wr[1], wz = wr[2];
+    R->gauge_foot = -1;
+    if (wx == 0.0 && wy == 0.0 && wz == 0.0) {
+        if (R->warm_valid) {
+            memcpy(d_out, R->warm, sizeof R->warm);
+        } else {
+            d_out[0] = 1.0; d_out[1] = 0.0; d_out[2] = 0.0;
+        }
+        return 0.0;
+    }
+    if (X->c->mu == 0.0) {
+        d_out[0] = wx; d_out[1] = wy; d_out[2] = wz / (X->c->r_feet * X->c->r_feet);
+        return INFINITY;
+    }
+    int e;
+    frexp(fmax(fmax(fabs(wx), fabs(wy)), fabs(wz)), &e);
+    double scaled[3] = {ldexp(wx, -e), ldexp(wy, -e), ldexp(wz, -e)}, warm[3], d[3];
+    for (int i = 0; i < 3; i++)
+        warm[i] = ldexp(R->warm[i], e);
+    double gam = minimise_power(X, scaled, n, warm, R->warm_valid, d);
+    int finite = 1;
+    for (int i = 0; i < 3; i++) {
+        d_out[i] = ldexp(d[i], -e);
+        R->warm[i] = ldexp(warm[i], -e);
+        finite &= isfinite(R->warm[i]) != 0;
+    }
+    R->warm_valid = finite;
+    return ldexp(gam, e);
 }
 
 static int surely_holds(const PlanarConstants *c, Ctx *X, const double *wr, const double *n)
