@@ -134,7 +134,7 @@ def check_outcome(args: list[str], tmp: Path, known: bool) -> None:
     runner = CliRunner()
     try:
         # In a scratch directory: a hostile value may well be an output file's name.
-        with runner.isolated_filesystem(temp_dir=tmp), _alarm(ALARM_S):
+        with contextlib.chdir(tmp), _alarm(ALARM_S):
             result = runner.invoke(main, args, catch_exceptions=True)
     except Exception as exc:  # the alarm
         if known:
