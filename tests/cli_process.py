@@ -18,10 +18,14 @@ RERUN = str(Path(sys.executable).with_name("rerun"))
 
 
 def interrupt_a_run(
-    args: list[str], csv_path: Path, rows: int = 30, env: Mapping[str, str] | None = None
+    args: list[str],
+    csv_path: Path,
+    rows: int = 30,
+    env: Mapping[str, str] | None = None,
+    signum: int = signal.SIGINT,
 ) -> tuple[int, str]:
-    """Start ``eccbridge run ARGS --csv CSV_PATH``, Ctrl-C it once ``rows`` rows are written;
-    its exit code and standard error."""
+    """Start ``eccbridge run ARGS --csv CSV_PATH``, send it ``signum`` (Ctrl-C) once ``rows``
+    rows are written; its exit code and standard error."""
     proc = subprocess.Popen(
         [ECCBRIDGE, "run", *args, "--csv", str(csv_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -34,7 +38,7 @@ def interrupt_a_run(
                 break
             time.sleep(0.05)
         assert proc.poll() is None, proc.communicate()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:

@@ -8,6 +8,7 @@ the logger's ``close()``. The CSV of the same run says which samples the recordi
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -66,3 +67,20 @@ def test_lost_port_leaves_a_valid_recording(tmp_path: Path) -> None:
     assert res.returncode == 0, res.stderr
     n = _same_samples(csv_path, rrd)
     assert n > 50  # 76 Hz (the ground-truth cap at 115200 baud) for the 1 s before the pull
+
+
+def test_sigterm_ends_a_run_as_cleanly_as_ctrl_c(tmp_path: Path) -> None:
+    # On main SIGTERM killed the host at once: nothing printed, the motors left running, the
+    # recording without its footer (rerun rrd verify failed).
+    csv_path, rrd = tmp_path / "t.csv", tmp_path / "t.rrd"
+    code, err = interrupt_a_run(
+        ["--port", "sim://", "--profile", "w0=duty:-1@60s", "--no-progress", "--save", str(rrd)],
+        csv_path, env={**os.environ, "RERUN_STRICT": "1"}, signum=signal.SIGTERM,
+    )  # fmt: skip
+    assert code == 143, err
+    assert err.strip() == "eccbridge: error: terminated (SIGTERM)"
+    res = rb.verify(rrd)
+    assert res.returncode == 0, res.stderr
+    _same_samples(csv_path, rrd)
+    rows = csv_path.read_text().splitlines()
+    assert rows[-1].count(",") == rows[0].count(",")  # the last row is whole

@@ -3,9 +3,10 @@
 Every command is a :class:`OneLineCommand` (``@click.command(cls=OneLineCommand)``), which gives
 it, without a line in the command itself:
 
-- **one line per failure**: click's usage errors (an unknown option, text for a number) and the
-  library's errors (:class:`~eccbridge.errors.EccbridgeError`, with their exit codes) end in one
-  ``eccbridge: error: ...`` line on standard error, Ctrl-C in ``interrupted`` and exit 130, never a
+- **one line per failure**: click's usage errors (an unknown option, text for a number, a file
+  name with a NUL byte) and the library's errors (:class:`~eccbridge.errors.EccbridgeError`, with
+  their exit codes) end in one ``eccbridge: error: ...`` line on standard error, Ctrl-C in
+  ``interrupted`` and exit 130, SIGTERM in exit 143 (:mod:`eccbridge.rig.interrupt`), never a
   traceback or click's three-line usage report;
 - ``-v``/``--verbose`` and ``-q``/``--quiet`` (counted, added to the group's), which set what the
   library's log shows (:mod:`eccbridge.cli.logs`);
@@ -45,19 +46,43 @@ def usage_message(exc: click.UsageError) -> str:
     return " ".join(exc.format_message().split())
 
 
+def _fail_on_nul(exc: ValueError) -> None:
+    """A file name with a NUL byte (the OS cannot take it) is a usage error; others re-raise."""
+    if "null byte" not in str(exc):
+        raise exc
+    fail("a file name contains a NUL byte", UsageError.exit_code)
+
+
 def one_line_errors(func: Callable[P, R]) -> Callable[P, R]:
-    """Wrap a body so that library errors and Ctrl-C end in one line, never a traceback."""
+    """Wrap a body so that library errors, Ctrl-C and SIGTERM end in one line.
+
+    SIGTERM ends a command as Ctrl-C does (:mod:`eccbridge.rig.interrupt`), with exit code 143.
+    """
 
     @functools.wraps(func)
     def wrapper(*args: P.args, **kwargs: P.kwargs) -> R:
-        try:
-            return func(*args, **kwargs)
-        except EccbridgeError as exc:
-            fail(str(exc), exc.exit_code)
-        except click.UsageError as exc:
-            fail(usage_message(exc), UsageError.exit_code)
-        except KeyboardInterrupt:
-            fail("interrupted", EXIT_INTERRUPTED)
+        # here, not at the top: the group imports this module, and `eccbridge --help` should
+        # not load the rig client (and numpy with it)
+        from eccbridge.rig import interrupt
+
+        with interrupt.handled():
+            try:
+                result = func(*args, **kwargs)
+            except EccbridgeError as exc:
+                fail(str(exc), exc.exit_code)
+            except click.UsageError as exc:
+                fail(usage_message(exc), UsageError.exit_code)
+            except ValueError as exc:
+                _fail_on_nul(exc)
+                raise
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, interrupt.Interrupted):
+                    fail(exc.reason, exc.exit_code)
+                fail("interrupted", EXIT_INTERRUPTED)
+            late = interrupt.pending()  # a signal whose exception a finaliser swallowed
+            if late is not None:
+                fail(late.reason, late.exit_code)
+            return result
 
     return wrapper
 
@@ -91,6 +116,9 @@ class OneLineParsing(click.Command):
             return super().make_context(info_name, args, parent, **extra)
         except click.UsageError as exc:
             fail(usage_message(exc), UsageError.exit_code)
+        except ValueError as exc:  # click.Path stats the name: a NUL byte raises here
+            _fail_on_nul(exc)
+            raise
 
 
 class OneLineCommand(OneLineParsing):
