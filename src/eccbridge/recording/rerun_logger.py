@@ -45,6 +45,7 @@ a CSV and ``eccbridge simulate``, so the three produce the same entities and one
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import os
@@ -318,6 +319,24 @@ def _field(name: str, kind: str, type_: pa.DataType, **meta: str) -> pa.Field:
     })  # fmt: skip
 
 
+@functools.lru_cache(maxsize=256)
+def _data_field(
+    path: str, archetype: str, component: str, kind: str, type_: pa.DataType
+) -> pa.Field:
+    """The Arrow field of an entity's component column (the same every batch: made once)."""
+    return _field(
+        f"{path}:{archetype}:{component}", "data", type_, entity_path=path,
+        archetype=f"rerun.archetypes.{archetype}", component=f"{archetype}:{component}",
+        component_type=f"rerun.components.{kind}",
+    )  # fmt: skip
+
+
+_INDEX_FIELDS = {
+    TIMELINE: _field(TIMELINE, "index", pa.duration("ns"), index_name=TIMELINE),
+    WALL_TIMELINE: _field(WALL_TIMELINE, "index", pa.timestamp("ns"), index_name=WALL_TIMELINE),
+}
+
+
 # The Arrow types Rerun's archetypes use (what ``LineStrips2D.columns`` etc. would build).
 _VEC2 = pa.list_(pa.field("item", pa.float32(), nullable=False), 2)
 _STRIP = pa.list_(pa.field("item", _VEC2, nullable=False))
@@ -339,22 +358,16 @@ class RowBatch:
 
     def __init__(self, t_s: FloatArray, wall_s: FloatArray | None = None) -> None:
         self.rows = int(t_s.size)
-        self._fields = [_field(TIMELINE, "index", pa.duration("ns"), index_name=TIMELINE)]
+        self._fields = [_INDEX_FIELDS[TIMELINE]]
         self._arrays = [pa.array(_ns(t_s).astype("timedelta64[ns]"), pa.duration("ns"))]
         if wall_s is not None:
-            self._fields.append(
-                _field(WALL_TIMELINE, "index", pa.timestamp("ns"), index_name=WALL_TIMELINE)
-            )
+            self._fields.append(_INDEX_FIELDS[WALL_TIMELINE])
             self._arrays.append(pa.array(_ns(wall_s).astype("datetime64[ns]"), pa.timestamp("ns")))
         self._index = [f.name for f in self._fields]
 
     def _add(self, entity: str, archetype: str, component: str, kind: str, col: pa.Array) -> None:
         path = entity if entity.startswith("/") else f"/{entity}"
-        self._fields.append(_field(
-            f"{path}:{archetype}:{component}", "data", col.type, entity_path=path,
-            archetype=f"rerun.archetypes.{archetype}", component=f"{archetype}:{component}",
-            component_type=f"rerun.components.{kind}",
-        ))  # fmt: skip
+        self._fields.append(_data_field(path, archetype, component, kind, col.type))
         self._arrays.append(col)
 
     def scalars(self, entity: str, values: FloatArray) -> None:
