@@ -104,7 +104,13 @@ def main() -> None:
         deadline = time.monotonic() + 30
         while not rl._port_open(port) and time.monotonic() < deadline:
             time.sleep(0.1)
-        with tempfile.TemporaryDirectory() as tmp, Rig.open(path, 1_000_000) as rig:
+        with (
+            tempfile.TemporaryDirectory() as tmp,
+            Rig.open(path, 1_000_000, command_timeout_s=1.0) as rig,
+        ):
+            # a loaded machine can stall the simulator's process for longer than the default
+            # 0.5 s host watchdog; the benchmark measures the logger, not that
+            rig.set_watchdog(10_000)
             for rate, truth in ((1000, False), (500, True)):
                 for live in (False, True):
                     granted = rig.set_telemetry(rate, ground_truth=truth)
