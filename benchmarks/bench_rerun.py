@@ -17,11 +17,18 @@ but a counting listener and once with the :class:`~eccbridge.recording.rerun_log
 attached. The difference of each pair is what logging adds, as a share of one core; the table
 gives the best and the median of the three (goal: the median under 5 %). Bytes per second: the
 ``.rrd`` size over the device time it covers.
+
+A second table measures the logger alone, without the rig and the simulator (whose own timing
+on a loaded machine makes the first table noisy): synthetic samples of 60 s of device time are
+fed to :class:`~eccbridge.recording.rerun_logger.ColumnLogger` in batches of the worker's
+intervals, file sink; the process's CPU time over the device time, best and median of 3.
 """
 
 from __future__ import annotations
 
+import math
 import os
+import resource
 import signal
 import socket
 import statistics
@@ -31,7 +38,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from eccbridge import protocol as p
 from eccbridge.recording import rerun_logger as rl
+from eccbridge.recording.columns import samples_to_columns
 from eccbridge.rig import Rig, Sample
 
 SECONDS = float(sys.argv[1]) if len(sys.argv) > 1 else 5.0
@@ -85,6 +94,50 @@ def free_port() -> int:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
         return port
+
+
+def synthetic(rate: int, truth: bool, n: int) -> list[Sample]:
+    """``n`` samples at ``rate`` Hz, the wheels turning and the body moving."""
+    out = []
+    for i in range(n):
+        t = i / rate
+        tel = p.Telemetry(int(t * 1e6), i, 3 * i, 2 * i, 13.0 + math.sin(t), 0.5, 13.0, 0.0,
+                          -32767, 1000, 4, 1, 0, 100, 0, 0, 0)  # fmt: skip
+        g = p.GroundTruth(int(t * 1e6), 0.01 * t, 0.001 * t, 0.01 * t, 0.01, 0.0, 0.0, 9.0, 0.3,
+                          0.1, -3.0 * t, 0.1 * t, 1, 0, 0) if truth else None  # fmt: skip
+        out.append(Sample(t, i, tel, g))
+    return out
+
+
+def logger_alone(seconds: float = 60.0) -> list[tuple[int, bool, float, list[float]]]:
+    """(rate, truth, interval, CPU shares of 3 runs) of the column logger fed in batches."""
+    rows = []
+    for rate, truth in ((1000, False), (500, True)):
+        samples = synthetic(rate, truth, int(rate * seconds))
+        wall = [1.7e9 + s.t_s for s in samples]
+        for interval in (rl.FILE_INTERVAL_S, rl.LIVE_INTERVAL_S):
+            step = int(rate * interval)
+            shares = []
+            for _ in range(REPEATS):
+                with tempfile.TemporaryDirectory() as tmp:
+                    rec = rl.open_stream(Path(tmp) / "a.rrd", False)
+                    assert rec is not None
+                    columns = rl.ColumnLogger(rec)
+                    c0 = _cpu()
+                    for k in range(0, len(samples), step):
+                        columns.log_run(
+                            samples_to_columns(samples[k : k + step], wall[k : k + step])
+                        )
+                    columns.finish()
+                    rl.close_stream(rec)
+                    shares.append((_cpu() - c0) / seconds)
+            rows.append((rate, truth, interval, shares))
+    return rows
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:
@@ -147,6 +200,14 @@ def main() -> None:
             f"{median * 100:>6.1f}% {bps:>9.0f} {bpsample:>12.1f}"
         )
     print(f"goal: median added under 5 % of one core: {'met' if worst < 0.05 else 'NOT met'}")
+    print()
+    print("The logger alone (synthetic samples, no rig), CPU per device second, file sink")
+    print(f"{'telemetry':>10} {'truth':>5} {'batches':>8} {'best':>6} {'median':>7}")
+    for rate, truth, interval, shares in logger_alone():
+        print(
+            f"{rate:>7} Hz {truth!s:>5} {interval:>6g} s {min(shares) * 100:>5.1f}% "
+            f"{statistics.median(shares) * 100:>6.1f}%"
+        )
 
 
 if __name__ == "__main__":
