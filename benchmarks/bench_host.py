@@ -4,10 +4,14 @@ Run from the repository root::
 
     .venv/bin/python benchmarks/bench_host.py
 
-1. **Round trip**: ``eccbridge sim --baud 1000000`` in a subprocess; the rig client sends
-   ``HEARTBEAT`` commands (stop and wait, through :meth:`Rig.command`) and times each until its
-   ACK. Baseline in the same run: the raw round trip of the same frame written and its ACK read
-   with bare pyserial calls, no client. Goal: median under 2 ms.
+1. **Round trip**: ``eccbridge sim --baud B`` in a subprocess, at 1 Mbaud and at 115200; the rig
+   client sends ``HEARTBEAT`` commands (stop and wait, through :meth:`Rig.command`) and times each
+   until its ACK. Baselines in the same run: the raw round trip of the same frame written and its
+   ACK read with bare pyserial calls, no client; and the wire's floor, the time the 8 bytes of
+   HEARTBEAT and the 16 of its ACK take on the line (10 bits a byte). Goals: the raw round trip
+   within 1.5x the floor at both rates (the simulated line hands each frame to the device when
+   its last byte arrives, and the answer leaves when it is made); the client's median under 2 ms
+   at 1 Mbaud.
 2. **CPU share**: 1000 Hz telemetry (the simulated firmware at 1 Mbaud grants it) received for
    ``SECONDS`` s; the host process's CPU time (``time.process_time``, all its threads) over the
    wall time. Goal: under 10 % of one core. Baseline: the same with telemetry off (the idle
@@ -21,6 +25,8 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import serial
 
@@ -29,6 +35,8 @@ from eccbridge.rig import Rig
 
 SECONDS = 5.0
 N_ROUND_TRIPS = 500
+ROUND_TRIP_BYTES = 8 + 16
+"""HEARTBEAT and its ACK on the wire."""
 
 
 def _percentile(xs: list[float], q: float) -> float:
@@ -36,9 +44,9 @@ def _percentile(xs: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(q * len(s)))]
 
 
-def raw_round_trips(path: str, n: int) -> list[float]:
+def raw_round_trips(path: str, n: int, baud: int = 1_000_000) -> list[float]:
     """Bare pyserial: write HEARTBEAT, block until its ACK decodes (after a HELLO)."""
-    port = serial.Serial(path, 1_000_000, timeout=0.5)
+    port = serial.Serial(path, baud, timeout=0.5)
     dec = p.StreamDecoder()
     out: list[float] = []
     try:
@@ -78,22 +86,46 @@ def cpu_share(rig: Rig, rate_hz: int, seconds: float) -> tuple[float, int, int]:
     return (c1 - c0) / (w1 - w0), granted, rig.stats.telemetry - before
 
 
-def main() -> None:
+@contextmanager
+def sim_server(baud: int) -> Iterator[str]:
+    """``eccbridge sim --baud B`` in a subprocess; yields its pty path."""
     cmd = [sys.executable, "-c", "from eccbridge.cli import main; main()", "sim", "--baud",
-           "1000000"]  # fmt: skip
+           str(baud)]  # fmt: skip
     server = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     try:
         assert server.stdout is not None
-        path = server.stdout.readline().strip()
-        raw = raw_round_trips(path, N_ROUND_TRIPS)
+        yield server.stdout.readline().strip()
+    finally:
+        server.send_signal(signal.SIGTERM)
+        server.wait(timeout=10)
+
+
+def floor_ratios() -> list[float]:
+    """The raw round trip against the wire's floor at both rates, in one run (returns 1 Mbaud's)."""
+    fast: list[float] = []
+    for baud in (1_000_000, 115200):
+        floor = ROUND_TRIP_BYTES * 10 / baud
+        with sim_server(baud) as path:
+            raw = raw_round_trips(
+                path, N_ROUND_TRIPS if baud > 115200 else N_ROUND_TRIPS // 5, baud
+            )
+        fast = fast or raw
+        med, best = statistics.median(raw), min(raw)
+        print(f"round trip at {baud:>7} baud: wire floor {floor * 1e3:.3f} ms, raw median "
+              f"{med * 1e3:.3f} ms (x{med / floor:.2f} of the floor; goal <= x1.5), best "
+              f"{best * 1e3:.3f} ms (x{best / floor:.2f}), p99 "
+              f"{_percentile(raw, 0.99) * 1e3:.3f} ms")  # fmt: skip
+    return fast
+
+
+def main() -> None:
+    raw = floor_ratios()
+    with sim_server(1_000_000) as path:
         with Rig.open(path, 1_000_000, reset_wait_s=0) as rig:
             ours = client_round_trips(rig, N_ROUND_TRIPS)
             idle, _, _ = cpu_share(rig, 0, SECONDS)
             busy, granted, frames = cpu_share(rig, 1000, SECONDS)
             lost = rig.stats.telemetry_lost
-    finally:
-        server.send_signal(signal.SIGTERM)
-        server.wait(timeout=10)
     rm, cm = statistics.median(raw), statistics.median(ours)
     print(f"round trip, raw pyserial : median {rm * 1e3:.3f} ms, p99 "
           f"{_percentile(raw, 0.99) * 1e3:.3f} ms")  # fmt: skip

@@ -201,6 +201,18 @@ class VirtualDevice:
         self._tx.clear()
         return out
 
+    def fell_behind(self, seconds: float) -> None:
+        """A real-time transport could not run the ticks on time and skipped ``seconds``.
+
+        On the board a tick that starts a period late counts an overrun (``CONTROL_OVERRUN`` in
+        the next telemetry frame, ``overruns`` counted); so does this one, so that a host sees
+        from the device that it falls behind real time.
+        """
+        if seconds > 0.0:
+            sched = self.fw.sched
+            sched.overruns = (sched.overruns + 1) & 0xFFFF
+            sched.overran = True
+
     # ------------------------------------------------------------------ TxPort (the UART ring)
 
     def space(self) -> int:

@@ -4,10 +4,18 @@ A real UART does not deliver a frame the instant it is written: at 115200 baud a
 frame takes 4.9 ms, and a host that only works because bytes arrive instantly would fail on the
 rig. :class:`Wire` models one direction of the line (bytes arrive no faster than baud/10 per
 second, plus an optional latency); :class:`SimLink` joins the device core, both wires, the faults
-and the Arduino's reset-on-open delay, and advances them together one control tick at a time. It
-has no threads and no I/O, so the same object serves lockstep tests (time moves only when the host
-reads), the real-time pseudo-terminal and the TCP server. :class:`RealTimeDriver` maps wall-clock
-time (times a speed factor) onto link time for the transports that run in real time.
+and the Arduino's reset-on-open delay. It has no threads and no I/O, so the same object serves
+lockstep tests (time moves only when the host reads), the real-time pseudo-terminal and the TCP
+server. :class:`RealTimeDriver` maps wall-clock time (times a speed factor) onto link time for the
+transports that run in real time.
+
+**Sub-tick timing.** The device's control tick runs every 1 ms, but the firmware's UART does not
+wait for it: the receive interrupt sees every byte as it arrives (it latches an ESTOP at the
+frame's delimiter) and the main loop parses a frame, and sends its answer, as soon as the frame
+is complete, between ticks. So the link hands the device each frame at the arrival time of its
+last byte and stamps the answer with that time; only the tick's own output (telemetry, events)
+leaves at the tick. Nothing here reads a clock: the times are arithmetic on link time, so a
+lockstep run stays bit-for-bit repeatable.
 """
 
 from __future__ import annotations
@@ -21,9 +29,27 @@ from typing import Protocol
 from eccbridge.errors import UsageError
 from sim_backend.faults import Direction, FaultConfig, FaultInjector
 
+MAX_SPEED = 1000.0
+"""The highest ``speed`` accepted: far above what any device here keeps (tens of times real time
+flat out); a faster request runs flat out and reports that it falls behind."""
+SLICE_WALL_S = 0.005
+"""Real time: the longest one :meth:`RealTimeDriver.run` computes before it returns, so that a
+server that cannot keep up still reads its ports and sees signals between slices."""
+LOOKAHEAD_S = 0.005
+"""Real time: how far ahead of the wall clock the device may run while its input is known (the
+bytes already on the wire), so that an answer is ready when its command's last byte arrives."""
+MAX_BEHIND_S = 0.05
+"""Real time: the most wall time the device may trail the clock before device time slips."""
+
 
 class DeviceCore(Protocol):
-    """What the link needs from a device: bytes in, one control tick, bytes out."""
+    """What the link needs from a device: bytes in, one control tick, bytes out.
+
+    Between two :meth:`step` calls the link :meth:`feed` s the device one frame at a time (or the
+    tail of one) at the time its last byte arrives and :meth:`drain` s at once what that made, as
+    the firmware's main loop answers between ticks; after :meth:`step` it drains the tick's own
+    output.
+    """
 
     @property
     def tick_s(self) -> float: ...
@@ -82,8 +108,11 @@ class Wire:
                 break
         return n
 
-    def take(self, t_s: float, max_n: int | None = None) -> bytes:
-        """Remove and return the bytes that have arrived by ``t_s`` (at most ``max_n``)."""
+    def take(self, t_s: float, max_n: int | None = None, *, until: int = -1) -> bytes:
+        """Remove and return the bytes that have arrived by ``t_s`` (at most ``max_n``).
+
+        With ``until`` a byte value, stop after the first such byte (a frame's delimiter).
+        """
         out = bytearray()
         while self._segments and (max_n is None or len(out) < max_n):
             seg = self._segments[0]
@@ -94,6 +123,9 @@ class Wire:
                 k = min(k, max_n - len(out))
             if k == 0:
                 break
+            stop = buf.find(until, 0, k) if until >= 0 else -1
+            if stop >= 0:
+                k = stop + 1
             out += buf[:k]
             if k == len(buf):
                 self._segments.popleft()
@@ -102,6 +134,8 @@ class Wire:
             else:
                 del buf[:k]
                 seg[0] = first + k * self.byte_s
+            if stop >= 0:
+                break
         return bytes(out)
 
     def backlog(self, t_s: float) -> int:
@@ -113,6 +147,37 @@ class Wire:
     def next_arrival_s(self) -> float | None:
         """When the next byte not yet taken arrives, or None if the wire is empty."""
         return self._segments[0][0] if self._segments else None  # type: ignore[return-value]
+
+    def last_arrival_s(self) -> float | None:
+        """When the last byte in flight arrives, or None if the wire is empty."""
+        return self._tx_free + self.latency_s if self._segments else None
+
+    def next_delimiter_s(self, delimiter: int = 0) -> float | None:
+        """When the next ``delimiter`` byte in flight arrives (a frame completes), if one is."""
+        if not self._segments:
+            return None
+        for first, buf in self._segments:
+            assert isinstance(first, float) and isinstance(buf, bytearray)
+            i = buf.find(delimiter)
+            if i >= 0:
+                return first + i * self.byte_s
+        return None
+
+    def shift_back(self, dt_s: float, not_before: float) -> None:
+        """Make every byte in flight arrive ``dt_s`` earlier, the first not before
+        ``not_before`` (when the clock that stamped them slips)."""
+        if not self._segments:
+            return
+        first = self._segments[0][0]
+        assert isinstance(first, float)
+        dt_s = min(dt_s, max(0.0, first - self.byte_s - not_before))
+        for seg in self._segments:
+            seg[0] -= dt_s  # type: ignore[operator]
+        self._tx_free -= dt_s
+
+    def earliest_new_arrival_s(self, t_s: float) -> float:
+        """The earliest a byte handed to the transmitter at ``t_s`` or later can arrive."""
+        return max(t_s, self._tx_free) + self.byte_s + self.latency_s
 
     @property
     def pending(self) -> int:
@@ -137,10 +202,13 @@ class LinkDisconnected(Exception):
 class SimLink:
     """Device core + both wires + faults + reset-on-open delay, advanced in control ticks.
 
-    Time here is *link time*: seconds since the port was opened. The device boots after
-    ``reset_delay_s`` (the Arduino's bootloader, which swallows what the host sends meanwhile) and
-    counts its own time from then, as ``micros()`` does on the board. ``factory`` builds a fresh
-    device; :meth:`reset` uses it to model a DTR reset.
+    Time here is *link time*: seconds since the port was opened. Tick ``k`` runs at ``k *
+    tick_s``; :attr:`now_s` is the start of the next tick to run; :attr:`rx_s` is the device's
+    present between ticks (the start of the last tick, or the arrival of the last frame handed to
+    it since, never beyond :attr:`now_s`). The device boots
+    after ``reset_delay_s`` (the Arduino's bootloader, which swallows what the host sends
+    meanwhile) and counts its own time from then, as ``micros()`` does on the board. ``factory``
+    builds a fresh device; :meth:`reset` uses it to model a DTR reset.
     """
 
     def __init__(
@@ -163,6 +231,9 @@ class SimLink:
         self.to_host = Wire(baud, self.faults.latency_s)
         self.reset_delay_s = reset_delay_s
         self.ticks = 0
+        self.rx_s = 0.0
+        self.answer_due_s: float | None = None
+        """When the last byte of the newest answer reaches the host, until the host has it."""
         self._boot_tick = math.ceil(reset_delay_s / self.tick_s - 1e-9)
         self.bytes_lost_in_bootloader = 0
 
@@ -170,12 +241,12 @@ class SimLink:
         device = self._factory()
         if hasattr(device, "tx_backlog"):
             # The firmware sends telemetry only when its transmit ring has room: show it the line.
-            device.tx_backlog = lambda: self.to_host.backlog(self.now_s)
+            device.tx_backlog = lambda: self.to_host.backlog(self.rx_s)
         return device
 
     @property
     def now_s(self) -> float:
-        """Link time: the time up to which the device has been advanced."""
+        """Link time: the start of the next tick, up to which the device has been advanced."""
         return self.ticks * self.tick_s
 
     @property
@@ -194,33 +265,58 @@ class SimLink:
         self.device = self._new_device()
         self.to_device.clear()
         self.to_host.clear()
+        self.answer_due_s = None
         self._boot_tick = self.ticks + math.ceil(self.reset_delay_s / self.tick_s - 1e-9)
 
     def host_write(self, data: bytes, at_s: float | None = None) -> None:
         """The host transmits ``data`` at link time ``at_s`` (default: now); it reaches the device
-        at the line's pace. A real-time driver passes the wall clock's link time, which lies
-        within the tick being run."""
+        at the line's pace. A real-time driver passes the wall clock's link time."""
         self._check()
         t_s = self.now_s if at_s is None else at_s
         self.to_device.send(self.injector.mangle(bytes(data), Direction.TO_DEVICE), t_s)
 
+    def deliver(self, t_s: float) -> None:
+        """Hand the device the host bytes that have arrived by ``t_s`` (at most :attr:`now_s`).
+
+        Frame by frame, each at the arrival of its delimiter: what the device answers leaves
+        then. Bytes that arrive while the bootloader runs are lost.
+        """
+        t_s = min(t_s, self.ticks * self.tick_s)
+        wire = self.to_device
+        device = self.device
+        booted = self.ticks >= self._boot_tick
+        while wire._segments:
+            first = wire._segments[0][0]
+            assert isinstance(first, float)
+            if first > t_s:
+                break
+            data = wire.take(t_s, until=0)
+            at = first + (len(data) - 1) * wire.byte_s
+            if not booted:
+                self.bytes_lost_in_bootloader += len(data)
+                continue
+            self.rx_s = at
+            device.feed(data)
+            out = device.drain()
+            if out:
+                self.to_host.send(self.injector.mangle(out, Direction.TO_HOST), at)
+                self.answer_due_s = self.to_host.last_arrival_s()
+
     def advance(self, n_ticks: int = 1) -> None:
         """Run ``n_ticks`` ticks: deliver arrived bytes, step the device, queue its output."""
         device = self.device
+        to_device, to_host = self.to_device, self.to_host
+        tick_s = self.tick_s
         for _ in range(n_ticks):
-            t = self.ticks * self.tick_s
-            if self.to_device.pending:
-                arrived = self.to_device.take(t)
-                if arrived:
-                    if self.ticks < self._boot_tick:
-                        self.bytes_lost_in_bootloader += len(arrived)
-                    else:
-                        device.feed(arrived)
+            t = self.ticks * tick_s
+            if to_device._segments:
+                self.deliver(t)
+            self.rx_s = t
             if self.ticks >= self._boot_tick:
                 device.step()
                 out = device.drain()
                 if out:
-                    self.to_host.send(self.injector.mangle(out, Direction.TO_HOST), t)
+                    to_host.send(self.injector.mangle(out, Direction.TO_HOST), t)
             self.ticks += 1
 
     def advance_to(self, t_s: float) -> int:
@@ -230,6 +326,12 @@ class SimLink:
             self.advance(n)
         return n
 
+    def input_horizon_s(self, t_s: float) -> float:
+        """Up to when every host byte is known at link time ``t_s``: a byte the host writes from
+        now on arrives later than that (the wire is first in, first out), so the device may run
+        ticks that start before it without waiting for the wall clock."""
+        return self.to_device.earliest_new_arrival_s(t_s)
+
     def host_available(self) -> int:
         """Bytes that have reached the host by now."""
         self._check()
@@ -238,7 +340,15 @@ class SimLink:
     def host_read(self, max_n: int | None = None) -> bytes:
         """Take the bytes that have reached the host by now (at most ``max_n``)."""
         self._check()
-        return self.to_host.take(self.now_s, max_n)
+        return self.host_take(self.now_s, max_n)
+
+    def host_take(self, t_s: float, max_n: int | None = None) -> bytes:
+        """Take the bytes that have reached the host by link time ``t_s`` (at most ``max_n``)."""
+        data = self.to_host.take(t_s, max_n)
+        due = self.answer_due_s
+        if due is not None and (due <= t_s or not self.to_host._segments):
+            self.answer_due_s = None
+        return data
 
     def next_host_arrival_s(self) -> float | None:
         """When the next byte for the host arrives (link time), if one is in flight."""
@@ -269,20 +379,36 @@ class SimLink:
 class RealTimeDriver:
     """Keeps a link's time at ``speed`` times the wall-clock time since :meth:`start`.
 
+    :meth:`run` does the work that is due, in bounded slices; :meth:`next_wake` says when to call
+    it again. When the device cannot keep up (a loaded machine, a ``speed`` beyond what it
+    manages), device time *slips*: rather than trailing the clock further and further, which
+    would leave the host's bytes waiting for a device that never gets to them, the driver lets
+    the device go on from where it is, counts what it gave up (:attr:`slipped_s`), tells
+    ``on_behind``, and the device stays answerable at whatever speed it manages.
+
     ``max_lag_s`` records the worst delay (in wall seconds) between when a tick was due and when
     it ran, which is how the benchmark tells whether the device keeps up.
     """
 
     def __init__(
-        self, link: SimLink, speed: float = 1.0, clock: Callable[[], float] = time.monotonic
+        self,
+        link: SimLink,
+        speed: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        *,
+        on_behind: Callable[[float], None] | None = None,
     ) -> None:
-        if not math.isfinite(speed) or speed <= 0.0:
-            raise UsageError(f"speed must be a positive number, got {speed!r}")
+        check_speed(speed)
         self.link = link
         self.speed = speed
         self.clock = clock
+        self.on_behind = on_behind
+        """Called with the device seconds given up each time device time slips."""
         self.t0 = clock()
         self.max_lag_s = 0.0
+        self.slipped_s = 0.0
+        """Device seconds given up so that the device stays answerable (0 while it keeps up)."""
+        self.slips = 0
 
     def start(self) -> None:
         """Let link time 0 be now."""
@@ -296,31 +422,80 @@ class RealTimeDriver:
         """The wall-clock time at which link time ``link_s`` is due."""
         return self.t0 + link_s / self.speed
 
-    def catch_up(self) -> int:
-        """Run every tick that has started by now; returns how many ran.
+    def device_now_s(self) -> float:
+        """The present in link time: the wall clock's, but never beyond where the device is."""
+        return min(self.link_time(self.clock()), self.link.now_s)
 
-        A tick runs at its start, as the firmware's does: it reads what has arrived, answers, and
-        sets the motors for the period ahead. So a command is answered at the first tick after
-        its last byte arrives, not one tick later.
+    def run(self) -> int:
+        """Run the ticks that are due, deliver the bytes that have arrived; returns ticks run.
+
+        A tick runs at its start, as the firmware's does: it reads the encoders, sends its
+        telemetry and sets the motors for the period ahead. Ticks before the input horizon
+        (:meth:`SimLink.input_horizon_s`, at most :data:`LOOKAHEAD_S` ahead) run early, so that
+        the answer to a command in flight is ready when its last byte arrives. At most
+        :data:`SLICE_WALL_S` of work per call.
         """
-        before = self.clock()
-        n = self.link.advance_to(self.link_time(before) + self.link.tick_s)
-        if n:
-            lag = self.clock() - self.wall_time(self.link.now_s)
+        link = self.link
+        tick_s = link.tick_s
+        start = self.clock()
+        now = self.link_time(start)
+        if (now - link.now_s) / self.speed > MAX_BEHIND_S:
+            self._slip(now - link.now_s)
+            now = link.now_s
+        ahead = min(link.input_horizon_s(now), now + LOOKAHEAD_S)
+        end = max(math.floor(now / tick_s + 1e-9) + 1, math.ceil(ahead / tick_s - 1e-9))
+        ran = 0
+        while link.ticks < end:
+            n = min(end - link.ticks, 8)
+            link.advance(n)
+            ran += n
+            if self.clock() - start > SLICE_WALL_S:
+                break
+        link.deliver(link.now_s)
+        if ran:
+            lag = self.clock() - self.wall_time(link.now_s - tick_s)
             self.max_lag_s = max(self.max_lag_s, lag)
-        return n
+        return ran
+
+    def _slip(self, behind_s: float) -> None:
+        self.t0 += behind_s / self.speed
+        # The host's bytes in flight were stamped on the old clock: they slip with it.
+        self.link.to_device.shift_back(behind_s, not_before=self.link.rx_s)
+        self.slipped_s += behind_s
+        self.slips += 1
+        fell_behind = getattr(self.link.device, "fell_behind", None)
+        if fell_behind is not None:
+            fell_behind(behind_s)  # the virtual device shows it in telemetry (CONTROL_OVERRUN)
+        if self.on_behind is not None:
+            self.on_behind(behind_s)
 
     def next_wake(self, period_s: float) -> float:
-        """Wall-clock time of the next useful wake-up: a byte arriving or the next batch.
+        """Wall-clock time of the next useful wake-up: an answer arriving or the next batch.
 
-        While host bytes are on their way to the device, the next tick is the useful wake-up
-        (the device answers on a tick), so a command's round trip is not stretched to the batch
-        period.
+        Ticks run in batches every ``period_s`` of wall time (their output waits at most that
+        long); an answer the device has made wakes its reader when its last byte arrives, so a
+        command's round trip is not stretched to the batch period.
         """
-        wake = self.clock() + period_s
-        nxt = self.link.next_host_arrival_s()
-        if nxt is not None:
-            wake = min(wake, self.wall_time(nxt))
-        if self.link.to_device.pending:
-            wake = min(wake, self.wall_time(self.link.now_s))
+        now = self.clock()
+        link = self.link
+        due = self.wall_time(link.now_s)
+        if due <= now - period_s:
+            return now  # behind: no sleep
+        wake = max(now + period_s, due)
+        answer = link.answer_due_s
+        if answer is not None:
+            wake = min(wake, self.wall_time(answer))
+        frame = link.to_device.next_delimiter_s()
+        if frame is not None:
+            # Early enough that the ticks before the frame's end can run ahead (LOOKAHEAD_S).
+            wake = min(wake, self.wall_time(frame - LOOKAHEAD_S))
         return wake
+
+
+def check_speed(speed: float) -> None:
+    """Refuse a ``speed`` that is not a positive number up to :data:`MAX_SPEED`."""
+    if not (math.isfinite(speed) and 0.0 < speed <= MAX_SPEED):
+        raise UsageError(
+            f"speed must be a positive number up to {MAX_SPEED:g}, got {speed!r} (the virtual "
+            "device manages tens of times real time flat out; a faster request runs flat out)"
+        )

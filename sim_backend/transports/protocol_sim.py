@@ -10,8 +10,10 @@ Two clocks:
 * **real time** (default): link time follows the wall clock times ``speed``. There is no
   background thread: whichever host thread calls ``read``/``write``/``in_waiting`` first runs the
   ticks that are due, and a blocked ``read`` sleeps on a condition until the next batch of ticks
-  (every 2 ms) or until a frame in flight has arrived. So a port nobody touches costs nothing, and
-  closing leaks nothing.
+  (every 2 ms) or until an answer in flight has arrived. So a port nobody touches costs nothing,
+  and closing leaks nothing. A device that cannot keep up lets its time slip (it stays
+  answerable, see :class:`~sim_backend.transports.link.RealTimeDriver`); the port's
+  ``device_clock`` is the device's time, on which the host measures its timeouts.
 * **lockstep** (``lockstep=1``): link time advances only inside ``read``, by exactly as much as
   needed for the bytes asked for or by ``timeout`` seconds *of device time*. A test's outcome then
   depends on nothing but its inputs, and runs as fast as the machine allows.
@@ -41,20 +43,23 @@ class SimUrlError(SerialException, UsageError):
 
 
 class _LinkClock:
-    """A simulated link's time, as a port's ``device_clock``."""
+    """A simulated link's time, as a port's ``device_clock``: lockstep link time, or in real time
+    the device's present (the wall clock's link time, never beyond where the device is)."""
 
-    def __init__(self, link: SimLink, lockstep: bool) -> None:
+    def __init__(self, link: SimLink, driver: RealTimeDriver | None) -> None:
         self._link = link
-        self._lockstep = lockstep
+        self._driver = driver
 
     @property
     def lockstep(self) -> bool:
         """Whether device time passes only while the host reads."""
-        return self._lockstep
+        return self._driver is None
 
     def now_s(self) -> float:
         """Device time in seconds."""
-        return self._link.now_s
+        if self._driver is None:
+            return self._link.now_s
+        return self._driver.device_now_s()
 
 
 class Serial(SerialBase):
@@ -112,11 +117,12 @@ class Serial(SerialBase):
         """The device's clock (the host's ``DeviceClock`` protocol), None while the port is shut.
 
         In lockstep it is the only clock that means anything to the device: the host measures its
-        timeouts on it and keeps reading while it waits.
+        timeouts on it and keeps reading while it waits. In real time it is the device's time,
+        which runs ``speed`` times the wall clock, or slower when the device cannot keep up.
         """
         if self._link is None:
             return None
-        return _LinkClock(self._link, lockstep=self._driver is None)
+        return _LinkClock(self._link, self._driver)
 
     # ------------------------------------------------------------------ time
 
@@ -126,7 +132,7 @@ class Serial(SerialBase):
         if link is None or not self.is_open:
             raise PortNotOpenError()
         if self._driver is not None:
-            self._driver.catch_up()
+            self._driver.run()
         if link.disconnected:
             raise SerialException(
                 f"sim: device disconnected (disconnect_after_s={link.faults.disconnect_after_s:g})"
@@ -139,7 +145,10 @@ class Serial(SerialBase):
     def in_waiting(self) -> int:
         """Bytes that have arrived from the device by now."""
         with self._cond:
-            return self._catch_up().host_available()
+            link = self._catch_up()
+            if self._driver is None:
+                return link.host_available()
+            return link.to_host.ready(self._driver.link_time(self._driver.clock()))
 
     def read(self, size: int = 1) -> bytes:
         """Up to ``size`` bytes, waiting at most ``timeout`` (device seconds in lockstep)."""
@@ -161,7 +170,7 @@ class Serial(SerialBase):
         driver = self._driver
         assert driver is not None
         deadline = None if timeout is None else driver.clock() + timeout
-        out = bytearray(link.host_read(size))
+        out = bytearray(self._take(link, driver, size))
         while len(out) < size and timeout != 0:
             now = driver.clock()
             if deadline is not None and now >= deadline:
@@ -173,8 +182,13 @@ class Serial(SerialBase):
             if not self.is_open or self._link is not link:
                 break
             self._catch_up()
-            out += link.host_read(size - len(out))
+            out += self._take(link, driver, size - len(out))
         return bytes(out)
+
+    @staticmethod
+    def _take(link: SimLink, driver: RealTimeDriver, size: int) -> bytes:
+        """What has reached the host by the wall clock's link time (ticks may run ahead)."""
+        return link.host_take(driver.link_time(driver.clock()), size)
 
     def write(self, b: Any, /) -> int:
         """Send bytes; they reach the device at the line's pace (never blocks)."""
@@ -182,7 +196,10 @@ class Serial(SerialBase):
         with self._cond:
             link = self._catch_up()
             try:
-                link.host_write(data)
+                link.host_write(
+                    data,
+                    None if self._driver is None else self._driver.link_time(self._driver.clock()),
+                )
             except LinkDisconnected as exc:
                 raise SerialException(f"sim: {exc}") from None
             self._cond.notify_all()
@@ -194,7 +211,11 @@ class Serial(SerialBase):
     def reset_input_buffer(self) -> None:
         """Discard what has arrived and not been read."""
         with self._cond:
-            self._catch_up().host_read()
+            link = self._catch_up()
+            if self._driver is None:
+                link.host_read()
+            else:
+                self._take(link, self._driver, 1 << 30)
 
     def reset_output_buffer(self) -> None:
         """Nothing is buffered on the host side."""
