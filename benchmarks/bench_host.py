@@ -120,12 +120,11 @@ def floor_ratios() -> list[float]:
 
 def main() -> None:
     raw = floor_ratios()
-    with sim_server(1_000_000) as path:
-        with Rig.open(path, 1_000_000, reset_wait_s=0) as rig:
-            ours = client_round_trips(rig, N_ROUND_TRIPS)
-            idle, _, _ = cpu_share(rig, 0, SECONDS)
-            busy, granted, frames = cpu_share(rig, 1000, SECONDS)
-            lost = rig.stats.telemetry_lost
+    with sim_server(1_000_000) as path, Rig.open(path, 1_000_000, reset_wait_s=0) as rig:
+        ours = client_round_trips(rig, N_ROUND_TRIPS)
+        idle, _, _ = cpu_share(rig, 0, SECONDS)
+        busy, granted, frames = cpu_share(rig, 1000, SECONDS)
+        lost = rig.stats.telemetry_lost
     rm, cm = statistics.median(raw), statistics.median(ours)
     print(f"round trip, raw pyserial : median {rm * 1e3:.3f} ms, p99 "
           f"{_percentile(raw, 0.99) * 1e3:.3f} ms")  # fmt: skip

@@ -446,7 +446,7 @@ class RealTimeDriver:
         end = max(math.floor(now / tick_s + 1e-9) + 1, math.ceil(ahead / tick_s - 1e-9))
         ran = 0
         while link.ticks < end:
-            n = min(end - link.ticks, 8)
+            n = min(end - link.ticks, 2)
             link.advance(n)
             ran += n
             if self.clock() - start > SLICE_WALL_S:

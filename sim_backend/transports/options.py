@@ -33,7 +33,7 @@ from sim_backend.device.core import DeviceConfig, VirtualDevice
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
-from sim_backend.transports.link import DeviceCore, SimLink
+from sim_backend.transports.link import DeviceCore, SimLink, check_speed
 
 _T = TypeVar("_T")
 
@@ -118,8 +118,7 @@ class SimOptions:
     def __post_init__(self) -> None:
         if self.baud <= 0 or self.baud > 4_000_000:
             raise UsageError(f"baud must be in 1..4000000, got {self.baud}")
-        if not (math.isfinite(self.speed) and self.speed > 0.0):
-            raise UsageError(f"speed must be a positive number, got {self.speed}")
+        check_speed(self.speed)
         if not (math.isfinite(self.reset_delay_s) and self.reset_delay_s >= 0.0):
             raise UsageError(f"reset_delay_s must be >= 0, got {self.reset_delay_s}")
 

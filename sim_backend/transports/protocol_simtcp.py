@@ -10,6 +10,7 @@ pyserial's own ``socket://HOST:PORT`` cannot carry a token, so a simulator bound
 from __future__ import annotations
 
 import select
+import socket
 import time
 import urllib.parse
 from typing import Any
@@ -22,7 +23,7 @@ from sim_backend.transports.tcp_access import MAGIC, MODES, preamble
 ANSWER_TIMEOUT_S = 3.0
 
 
-class Serial(protocol_socket.Serial):  # type: ignore[misc]
+class Serial(protocol_socket.Serial):
     """A ``socket://`` port that introduces itself to ``eccbridge sim`` first."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -55,7 +56,7 @@ class Serial(protocol_socket.Serial):  # type: ignore[misc]
         """Connect, introduce ourselves, and wait for the server's yes or its reason for no."""
         super().open()
         try:
-            self._socket.sendall(preamble(self._token, self._mode))
+            self._connection().sendall(preamble(self._token, self._mode))
             line = self._answer_line()
         except (OSError, SerialException):
             self.close()
@@ -65,6 +66,11 @@ class Serial(protocol_socket.Serial):  # type: ignore[misc]
             self.close()
             reason = text.removeprefix("ERROR").strip() or "refused"
             raise SerialException(f"eccbridge sim refused {self.portstr}: {reason}")
+
+    def _connection(self) -> socket.socket:
+        """The socket pyserial's handler opened."""
+        sock: socket.socket = self._socket  # type: ignore[attr-defined]
+        return sock
 
     def _answer_line(self) -> bytes:
         """The server's answer (device bytes sent before it belong to no session: skipped)."""
@@ -77,9 +83,10 @@ class Serial(protocol_socket.Serial):  # type: ignore[misc]
             left = deadline - time.monotonic()
             if left <= 0:
                 raise SerialException(f"{self.portstr}: no answer from eccbridge sim")
-            ready, _, _ = select.select([self._socket], [], [], left)
+            sock = self._connection()
+            ready, _, _ = select.select([sock], [], [], left)
             if ready:
-                chunk = self._socket.recv(4096)
+                chunk = sock.recv(4096)
                 if not chunk:
                     raise SerialException(f"{self.portstr}: closed by the server")
                 buf += chunk

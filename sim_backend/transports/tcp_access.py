@@ -135,10 +135,15 @@ class TcpAccess(Generic[_E]):
         client.buf += data
         buf = client.buf
         if not buf.startswith(MAGIC[: len(buf)]):
-            # Protocol bytes, no preamble: fine for a fresh controller; a pending one must say.
+            # Protocol bytes, no preamble: fine for a fresh controller, or for a pending client
+            # when no token is needed and the controller has gone meanwhile.
             if ep in self._fresh:
                 del self._fresh[ep]
                 return Verdict(host_bytes=buf)
+            if self.token is None and self.controller is None:
+                del self._pending[ep]
+                self.controller = ep
+                return Verdict(host_bytes=buf, admitted=Admission.CONTROL)
             return self._refuse(ep, self._why_pending())
         end = buf.find(b"\n")
         if end < 0:

@@ -1,7 +1,9 @@
 """``eccbridge sim``: serve the simulated rig on a pseudo-terminal (and optionally TCP).
 
 The first line on standard output is the device path (flushed at once, so a script can read it
-and open the port); with ``--tcp`` the second is the ``socket://HOST:PORT`` URL. The server runs
+and open the port); with ``--tcp`` the second is the URL to open: ``socket://HOST:PORT`` on
+loopback, ``simtcp://HOST:PORT?token=...`` when a token is needed (beyond loopback, or
+``--token``). One TCP client controls the rig at a time (``docs/simulator.md``). The server runs
 in real time (``--speed`` F times faster) until SIGINT or SIGTERM and then exits 0. Every option
 has the name of the corresponding ``sim://`` URL option (``docs/simulator.md``); bad input of any
 kind is one line ``eccbridge: error: ...`` and exit code 2.
@@ -20,6 +22,10 @@ import click
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.values import FINITE, PARAM, overrides_of
 from eccbridge.errors import UsageError
+
+
+def _notice(text: str) -> None:
+    click.echo(text, err=True)
 
 
 def _parse_tcp(text: str) -> tuple[str, int]:
@@ -75,6 +81,13 @@ def _options(func: Any) -> Any:
     help="Also serve on TCP (host 127.0.0.1 unless given; port 0 picks one).",
 )
 @click.option(
+    "--token",
+    default=None,
+    metavar="T",
+    help="TCP clients must give this token (simtcp://HOST:PORT?token=T); one is made up when "
+    "--tcp binds beyond loopback.",
+)
+@click.option(
     "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
 )
 @click.option(
@@ -97,6 +110,7 @@ def _options(func: Any) -> Any:
 @one_line_errors
 def command(
     tcp: str | None,
+    token: str | None,
     mu: float | None,
     params: tuple[tuple[str, float], ...],
     params_file: Path | None,
@@ -124,7 +138,7 @@ def command(
     address = _parse_tcp(tcp) if tcp is not None else None
 
     try:
-        server = SimServer(options, tcp=address)
+        server = SimServer(options, tcp=address, token=token, on_notice=_notice)
     except OSError as exc:
         raise UsageError(f"cannot serve: {exc.strerror or exc}") from None
     previous: dict[signal.Signals, Any] = {}
@@ -136,9 +150,8 @@ def command(
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, on_signal)
         click.echo(server.path)
-        if server.tcp_address is not None:
-            host, port = server.tcp_address
-            click.echo(f"socket://{host}:{port}")
+        if server.tcp_url is not None:
+            click.echo(server.tcp_url)
         sys.stdout.flush()
         click.echo(
             f"eccbridge sim: serving the simulated rig on {server.path} at {options.baud} baud, "

@@ -385,17 +385,19 @@ class Rig:
     # ------------------------------------------------------------------ time
 
     def _set_clock(self, port: SerialPort) -> None:
-        """Use ``port``'s clock, continuing from the previous port's (a reopened lockstep port
-        starts again at 0, and deadlines already set must keep their meaning)."""
+        """Use ``port``'s clock, continuing from the previous port's (a reopened simulated port
+        starts again at 0, and deadlines already set must keep their meaning). A simulated
+        device's clock is used in real time too: it runs ``speed`` times the wall clock, or
+        slower when the device falls behind, and the device's own watchdog counts on it."""
         clock = device_clock(port)
         self._lockstep = clock is not None and clock.lockstep
-        if clock is None or not clock.lockstep:
+        if clock is None:
             self._clock: Callable[[], float] = time.monotonic
             return
-        lockstep = clock.now_s
+        device_now = clock.now_s
         previous = getattr(self, "_clock", None)
-        offset = previous() - lockstep() if previous is not None else 0.0
-        self._clock = lambda: offset + lockstep()
+        offset = previous() - device_now() if previous is not None else 0.0
+        self._clock = lambda: offset + device_now()
 
     def notify(self) -> None:
         """Wake the threads waiting for the rig so that they look at their conditions again."""

@@ -16,6 +16,7 @@ is not the wall clock; the rig client then measures its timeouts on that clock.
 
 from __future__ import annotations
 
+import os
 from importlib.metadata import entry_points
 from typing import Protocol, runtime_checkable
 
@@ -99,11 +100,16 @@ def open_port(port: str, baud: int = DEFAULT_BAUD) -> SerialPort:
             load_port_handler(port)
             handle: SerialPort = serial.serial_for_url(port, baudrate=baud, timeout=READ_TIMEOUT_S)
         else:
-            handle = serial.Serial(port, baud, timeout=READ_TIMEOUT_S)
+            # Exclusive (flock, POSIX): a second program cannot take over a rig in use.
+            handle = serial.Serial(port, baud, timeout=READ_TIMEOUT_S, exclusive=os.name == "posix")
     except EccbridgeError:
         raise
     except ValueError as exc:
         raise UsageError(f"bad port {port!r}: {exc}") from None
     except (serial.SerialException, OSError) as exc:
+        if "exclusively lock" in str(exc):
+            raise RigConnectionError(
+                f"cannot open {port}: another program has it open (a rig has one controller)"
+            ) from None
         raise RigConnectionError(f"cannot open {port}: {exc}") from None
     return handle
