@@ -232,14 +232,33 @@ def two_servers(elf: str) -> Iterator[list[str]]:
                 proc.communicate()
 
 
+@pytest.fixture
+def busy_machine() -> Iterator[None]:
+    """Every core busy (one spinning process per core) while the test runs: the simulators must
+    hold up on a loaded machine, not only on an idle one."""
+    spin = [sys.executable, "-c", "while True: pass"]
+    hogs = [subprocess.Popen(spin) for _ in range(os.cpu_count() or 2)]
+    try:
+        yield
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+
+
 @pytest.mark.skipif(sys.platform == "win32", reason="pseudo-terminals are POSIX")
-def test_eccbridge_sim_serves_the_firmware_on_a_pty_twice_at_once(two_servers: list[str]) -> None:
+def test_eccbridge_sim_serves_the_firmware_on_a_pty_twice_at_once(
+    two_servers: list[str], busy_machine: None
+) -> None:
+    """Two firmware simulators on a machine with every core busy: each falls behind real time,
+    lets its time slip (and says so on stderr) and answers."""
     assert all(path.startswith("/dev/") for path in two_servers), two_servers
     assert len(set(two_servers)) == 2
     for path in two_servers:
         with Rig.open(path, reset_wait_s=0.0) as rig:
             assert rig.info is not None and rig.info.board_name == "uno"
             assert rig.info.firmware == "0.1.0"
+            rig.command(p.Stop())
 
 
 def test_bad_firmware_path_is_a_one_line_error(tmp_path: Path) -> None:

@@ -308,8 +308,12 @@ class SimServer:
         self.on_notice(
             f"eccbridge sim: the device falls behind real time (x{rate:.2g} of x"
             f"{self.driver.speed:g} over the last {wall - wall0:.1f} s; "
-            f"{self.driver.slipped_s:.3g} s of device time skipped so far); it stays answerable, "
-            "and its telemetry flags CONTROL_OVERRUN"
+            f"{self.driver.slipped_s:.3g} s of device time skipped so far); it stays answerable"
+            + (
+                ", and its telemetry flags CONTROL_OVERRUN"
+                if hasattr(self.link.device, "fell_behind")
+                else ""
+            )
         )
 
     def close(self) -> None:
