@@ -18,7 +18,14 @@ from eccbridge.errors import UsageError
 from eccbridge.rig import Rig
 from sim_backend.device.body import LineModel
 from sim_backend.device.core import VirtualDevice
-from sim_backend.transports.link import MAX_SPEED, RealTimeDriver, SimLink, check_speed
+from sim_backend.transports.link import (
+    MAX_BEHIND_S,
+    MAX_SPEED,
+    SLICE_WALL_S,
+    RealTimeDriver,
+    SimLink,
+    check_speed,
+)
 from sim_backend.transports.options import SimOptions
 
 HEARTBEAT_BYTES, ACK_BYTES = 8, 16
@@ -131,16 +138,14 @@ def test_a_device_that_falls_behind_slips_says_so_and_stays_answerable() -> None
     driver = RealTimeDriver(link, 1.0, clock, on_behind=told.append)
     driver.start()
     link.host_write(p.encode(p.SetTelemetry(100, 0), 1), at_s=0.0)
-    for _ in range(200):  # about 1 s of wall time: the device falls far behind
+    for _ in range(400):  # about 2 s of wall time: the device falls far behind
         driver.run()
-    assert told and driver.slipped_s > 0.3
+    assert told and driver.slipped_s > 0.5
     behind_before = driver.link_time(clock()) - link.now_s
-    assert behind_before / driver.speed <= 0.05 + 0.005 + 0.007  # MAX_BEHIND_S + a slice
+    assert behind_before / driver.speed <= MAX_BEHIND_S + SLICE_WALL_S + 0.007  # + 2 ticks
     # A command written now is answered within a few ticks of the device's work, not never.
     t_ask = clock()
-    link.host_write(
-        p.encode(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH), 9), driver.link_time(t_ask)
-    )
+    link.host_write(p.encode(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH), 9), driver.input_s(t_ask))
     replies: list[p.Frame] = []
     while not replies and clock() - t_ask < 0.2:
         driver.run()

@@ -38,8 +38,12 @@ server that cannot keep up still reads its ports and sees signals between slices
 LOOKAHEAD_S = 0.005
 """Real time: how far ahead of the wall clock the device may run while its input is known (the
 bytes already on the wire), so that an answer is ready when its command's last byte arrives."""
-MAX_BEHIND_S = 0.05
-"""Real time: the most wall time the device may trail the clock before device time slips."""
+MAX_BEHIND_S = 0.25
+"""Real time: the most wall time the device may trail the clock before device time slips (a
+short stall of a loaded machine is caught up; a device slower than real time is not)."""
+LATE_INPUT_S = 0.01
+"""Real time: a device trailing the clock by more than this (wall time) gets the host's bytes at
+its own present, so that it answers without first catching up."""
 
 
 class DeviceCore(Protocol):
@@ -421,6 +425,13 @@ class RealTimeDriver:
     def wall_time(self, link_s: float) -> float:
         """The wall-clock time at which link time ``link_s`` is due."""
         return self.t0 + link_s / self.speed
+
+    def input_s(self, wall: float) -> float:
+        """The link time at which host bytes written at ``wall`` set off: the wall clock's, or the
+        device's present when the device trails by more than :data:`LATE_INPUT_S`."""
+        t = self.link_time(wall)
+        now_s = self.link.now_s
+        return now_s if t - now_s > LATE_INPUT_S * self.speed else t
 
     def device_now_s(self) -> float:
         """The present in link time: the wall clock's, but never beyond where the device is."""

@@ -196,10 +196,8 @@ class Serial(SerialBase):
         with self._cond:
             link = self._catch_up()
             try:
-                link.host_write(
-                    data,
-                    None if self._driver is None else self._driver.link_time(self._driver.clock()),
-                )
+                driver = self._driver
+                link.host_write(data, None if driver is None else driver.input_s(driver.clock()))
             except LinkDisconnected as exc:
                 raise SerialException(f"sim: {exc}") from None
             self._cond.notify_all()

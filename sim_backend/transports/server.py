@@ -212,7 +212,7 @@ class SimServer:
 
     def _host_bytes(self, data: bytes) -> None:
         if data:
-            self.link.host_write(data, at_s=self.driver.link_time(self.clock()))
+            self.link.host_write(data, at_s=self.driver.input_s(self.clock()))
 
     def _read_pty(self) -> None:
         try:
