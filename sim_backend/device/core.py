@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from eccbridge import protocol as p
-from sim_backend.model.encoder import Encoder
+from sim_backend.model.encoder import TAU, Encoder
 
 from . import firmware as fw
 from .body import BodyModel, PlanarModel
@@ -42,6 +42,7 @@ CAPABILITIES = (
 """What the virtual board offers: everything but the hardware watchdog (it has no MCU)."""
 
 GROUND_TRUTH_FRAME_BYTES = 60
+_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +83,9 @@ class VirtualDevice:
         self.control_rate_hz = fw.CONTROL_RATE_HZ
         self._dt = 1.0 / self.control_rate_hz
         self.encoder = Encoder(fw.ENCODER_CPR)
+        self._link_stats = fw.LinkStats(0, 0)
+        self._duty_in = (0.0, 0.0)
+        self._duty_out = (0.0, 0.0)
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`.body`)."""
         self.motor_duty = (0.0, 0.0)
@@ -173,7 +177,10 @@ class VirtualDevice:
         dev = self.fw
         t0 = time.perf_counter_ns() if self.config.measure_loop else 0
         t_us = self.t_us
-        link = fw.LinkStats(self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF)
+        link = self._link_stats
+        dropped, overflows = self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF
+        if link.rx_errors != dropped or link.rx_overflows != overflows:
+            link = self._link_stats = fw.LinkStats(dropped, overflows)
         raw = self._read_raw()
         dev.tick(t_us, raw, link)
         if self.trace is not None:
@@ -197,6 +204,8 @@ class VirtualDevice:
 
     def drain(self) -> bytes:
         """The bytes sent since the last drain."""
+        if not self._tx:
+            return b""
         out = bytes(self._tx)
         self._tx.clear()
         return out
@@ -275,10 +284,17 @@ class VirtualDevice:
     # ------------------------------------------------------------------ hardware models
 
     def _read_raw(self) -> tuple[int, int]:
-        """The encoders: counts of the true wheel angles (what the interrupt decoder holds)."""
-        counts = self.encoder.counts
+        """The encoders: counts of the true wheel angles (what the interrupt decoder holds).
+
+        :meth:`Encoder.counts` inlined, in its order of operations (it runs every tick):
+        ``floor(phi / 2pi * cpr)``, wrapped to int32 only when it left the range.
+        """
         phi0, phi1 = self.body.wheel_angles
-        return fw.wrap_i32(counts(phi0)), fw.wrap_i32(counts(phi1))
+        cpr = fw.ENCODER_CPR
+        c0, c1 = math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
+        if not (_I32_MIN <= c0 <= _I32_MAX and _I32_MIN <= c1 <= _I32_MAX):
+            return fw.wrap_i32(c0), fw.wrap_i32(c1)
+        return c0, c1
 
     def _motors_apply(self) -> None:
         """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
@@ -286,12 +302,11 @@ class VirtualDevice:
             self.motor_duty = (0.0, 0.0)
             return
         w = self.fw.motion.w
-        out = []
-        for i in range(fw.N_WHEELS):
-            d = w[i].duty_out
-            pwm = fw.pwm8(d)
-            out.append(0.0 if pwm == 0 else math.copysign(pwm / 255.0, d))
-        self.motor_duty = (out[0], out[1])
+        d0, d1 = w[0].duty_out, w[1].duty_out
+        if (d0, d1) != self._duty_in:  # the PWM of an unchanged duty is unchanged
+            self._duty_in = (d0, d1)
+            self._duty_out = (_pwm_duty(d0), _pwm_duty(d1))
+        self.motor_duty = self._duty_out
 
     def _after_telemetry(self, t_us: int) -> None:
         """Simulator only: GROUND_TRUTH after each telemetry frame, when asked.
@@ -317,6 +332,12 @@ class VirtualDevice:
         """The motors at the applied duties (zero-order hold over the tick), then the body."""
         d0, d1 = self.motor_duty
         self.body.advance(self._dt, d0, d1)
+
+
+def _pwm_duty(d: float) -> float:
+    """What the H-bridge applies for duty ``d``: its 8-bit PWM, with the sign."""
+    pwm = fw.pwm8(d)
+    return 0.0 if pwm == 0 else math.copysign(pwm / 255.0, d)
 
 
 def _is_estop_frame(seg: bytes) -> bool:
