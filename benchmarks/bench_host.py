@@ -7,11 +7,12 @@ Run from the repository root::
 1. **Round trip**: ``eccbridge sim --baud B`` in a subprocess, at 1 Mbaud and at 115200; the rig
    client sends ``HEARTBEAT`` commands (stop and wait, through :meth:`Rig.command`) and times each
    until its ACK. Baselines in the same run: the raw round trip of the same frame written and its
-   ACK read with bare pyserial calls, no client; and the wire's floor, the time the 8 bytes of
-   HEARTBEAT and the 16 of its ACK take on the line (10 bits a byte). Goals: the raw round trip
-   within 1.5x the floor at both rates (the simulated line hands each frame to the device when
-   its last byte arrives, and the answer leaves when it is made); the client's median under 2 ms
-   at 1 Mbaud.
+   ACK read with bare pyserial calls, no client; the wire's floor, the time the 8 bytes of
+   HEARTBEAT and the 16 of its ACK take on the line (10 bits a byte); and a bare pty echo that
+   answers after the floor with no simulator behind it (the operating system's and pyserial's
+   share). Goals: the raw round trip within 1.5x the floor at both rates (the simulated line hands
+   each frame to the device when its last byte arrives, and the answer leaves when it is made);
+   the client's median under 2 ms at 1 Mbaud.
 2. **CPU share**: 1000 Hz telemetry (the simulated firmware at 1 Mbaud grants it) received for
    ``SECONDS`` s; the host process's CPU time (``time.process_time``, all its threads) over the
    wall time. Goal: under 10 % of one core. Baseline: the same with telemetry off (the idle
@@ -100,6 +101,52 @@ def sim_server(baud: int) -> Iterator[str]:
         server.wait(timeout=10)
 
 
+ECHO = """
+import os, select, sys, time, tty
+master, slave = os.openpty()
+tty.setraw(slave)
+print(os.ttyname(slave), flush=True)
+delay = float(sys.argv[1])
+while True:
+    select.select([master], [], [])
+    t = time.perf_counter()
+    data = os.read(master, 4096)
+    if data == b"q":
+        break
+    left = t + delay - time.perf_counter()
+    if left > 2e-4:
+        select.select([], [], [], left - 2e-4)
+    while time.perf_counter() < t + delay:
+        pass
+    os.write(master, b"x" * 16)
+"""
+"""A pty that answers 16 bytes the wire's floor after 8 bytes arrive, as the simulator would with
+no work to do: the operating system's and pyserial's share of a round trip, in the same run."""
+
+
+def echo_round_trips(baud: int, n: int) -> list[float]:
+    """Round trips through :data:`ECHO` (its answer delayed by the wire's floor at ``baud``)."""
+    floor = ROUND_TRIP_BYTES * 10 / baud
+    echo = subprocess.Popen(
+        [sys.executable, "-c", ECHO, str(floor)], stdout=subprocess.PIPE, text=True
+    )
+    out: list[float] = []
+    try:
+        assert echo.stdout is not None
+        with serial.Serial(echo.stdout.readline().strip(), baud, timeout=0.5) as port:
+            for _ in range(n):
+                t0 = time.perf_counter()
+                port.write(b"y" * 8)
+                got = 0
+                while got < 16:
+                    got += len(port.read(16 - got))
+                out.append(time.perf_counter() - t0)
+            port.write(b"q")
+    finally:
+        echo.wait(timeout=10)
+    return out
+
+
 def floor_ratios() -> list[float]:
     """The raw round trip against the wire's floor at both rates, in one run (returns 1 Mbaud's)."""
     fast: list[float] = []
@@ -110,11 +157,14 @@ def floor_ratios() -> list[float]:
                 path, N_ROUND_TRIPS if baud > 115200 else N_ROUND_TRIPS // 5, baud
             )
         fast = fast or raw
+        echo = echo_round_trips(baud, N_ROUND_TRIPS // 5)
         med, best = statistics.median(raw), min(raw)
+        em = statistics.median(echo)
         print(f"round trip at {baud:>7} baud: wire floor {floor * 1e3:.3f} ms, raw median "
               f"{med * 1e3:.3f} ms (x{med / floor:.2f} of the floor; goal <= x1.5), best "
               f"{best * 1e3:.3f} ms (x{best / floor:.2f}), p99 "
-              f"{_percentile(raw, 0.99) * 1e3:.3f} ms")  # fmt: skip
+              f"{_percentile(raw, 0.99) * 1e3:.3f} ms; a bare pty echo after the floor: median "
+              f"{em * 1e3:.3f} ms (x{em / floor:.2f})")  # fmt: skip
     return fast
 
 
