@@ -11,13 +11,15 @@ says, since a stopped model costs nothing). Everything is measured in the same r
 1. **core share in real time**: ``eccbridge sim``'s server loop (:class:`SimServer`: pty,
    ``select``, line pacing, device, physics) runs in a thread for a few seconds of wall time
    while a pyserial client reads its pty; the share is the server thread's CPU time over the wall
-   time (``time.thread_time``), goal < 25 %. Also without the physics's ground truth, and with.
+   time (``time.thread_time``), goal < 5 % (issue 13; it was < 25 %). Also without the physics's
+   ground truth, and with.
 2. **flat out**: the same device and line advanced as fast as possible (no pacing, no pty):
-   device seconds per CPU second, the upper bound of any speed-up.
+   device seconds per CPU second, the upper bound of any speed-up; goal >= 40x real time.
 3. **sustained speed-up**: the real-time server at rising ``--speed`` until it falls behind
    (the driver's worst lag over 20 ms of wall time, device time short of speed x wall by more
-   than 2 %, or a telemetry frame lost on the way to the host); the highest speed it held is
-   reported. The host runs in its own process, as it does with ``eccbridge sim``.
+   than 2 %, device time slipped, or a telemetry frame lost on the way to the host); the
+   highest speed it held is reported. The host runs in its own process, as it does with
+   ``eccbridge sim``.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class RealTime:
     max_lag_s: float
     telemetry: int
     tel_lost: int
+    slipped_s: float
 
     @property
     def share(self) -> float:
@@ -67,6 +70,7 @@ class RealTime:
             self.max_lag_s < 0.020
             and self.device_s >= 0.98 * self.speed * self.wall_s
             and self.tel_lost == 0
+            and self.slipped_s == 0.0
         )
 
 
@@ -118,7 +122,7 @@ def real_time(speed: float, seconds: float, ground_truth: bool = False) -> RealT
     The clock starts once the host has opened the pty and sent its setup, so start-up time of
     the client process does not dilute the share.
     """
-    server = SimServer(SimOptions(MODEL, baud=BAUD, speed=speed))
+    server = SimServer(SimOptions(MODEL, baud=BAUD, speed=speed), on_notice=lambda _text: None)
     ctx = multiprocessing.get_context("spawn")
     queue: Queue[tuple[int, int]] = ctx.Queue()
     ready, done = ctx.Event(), ctx.Event()
@@ -144,7 +148,10 @@ def real_time(speed: float, seconds: float, ground_truth: bool = False) -> RealT
         done.set()
         server.close()
     _warn_if_stopped(server.link.device)
-    return RealTime(speed, wall, cpu, server.link.now_s, server.driver.max_lag_s, n_tel, lost)
+    driver = server.driver
+    return RealTime(
+        speed, wall, cpu, server.link.now_s, driver.max_lag_s, n_tel, lost, driver.slipped_s
+    )
 
 
 def _warn_if_stopped(dev: object) -> None:
@@ -229,9 +236,12 @@ def main() -> None:
     print()
     print(
         f"core share at 1 kHz control + 500 Hz telemetry: {100 * share:.1f} % "
-        f"(goal < 25 %: {'met' if share < 0.25 else 'NOT met'})"
+        f"(goal < 5 %: {'met' if share < 0.05 else 'NOT met'})"
     )
-    print(f"highest sustained speed-up: x{best:g} (flat-out bound x{bound:.1f})")
+    print(
+        f"flat out: x{bound:.1f} real time (goal >= x40: {'met' if bound >= 40 else 'NOT met'}); "
+        f"highest sustained speed-up: x{best:g}"
+    )
 
 
 if __name__ == "__main__":
