@@ -340,8 +340,18 @@ def _pwm_duty(d: float) -> float:
     return 0.0 if pwm == 0 else math.copysign(pwm / 255.0, d)
 
 
+_ESTOP_TYPE = int(p.MsgType.ESTOP)
+
+
 def _is_estop_frame(seg: bytes) -> bool:
-    """``proto_is_estop_frame``: whether the COBS bytes of one frame are a valid ESTOP frame."""
+    """``proto_is_estop_frame``: whether the COBS bytes of one frame are a valid ESTOP frame.
+
+    The raw frame's first byte is its type, which COBS leaves at ``seg[1]`` unless the first
+    code byte is 1 (a zero type): anything else, a HEARTBEAT of the same length for one, is
+    passed over without decoding.
+    """
+    if seg[0] < 2 or seg[1] != _ESTOP_TYPE:
+        return False
     try:
         frame = p.decode(seg)
     except p.FrameError:

@@ -164,15 +164,12 @@ class SimServer:
         driver.start()
         self._notice_mark = (self.clock(), link.now_s)
         while True:
+            if link.answer_due_s is not None:
+                self._send_arrived()  # an answer that is due goes out before the ticks run
             driver.run()
             if link.disconnected:
                 return "disconnected"
-            out = link.host_take(driver.link_time(self.clock()))
-            for ep in self._endpoints():
-                if out:
-                    ep.queue(out)
-                if not ep.flush() and ep is not self._pty:
-                    self._drop(ep)
+            self._send_arrived()
             rlist = [self._stop_r, self._master]
             if self._listener is not None:
                 rlist.append(self._listener.fileno())
@@ -203,6 +200,15 @@ class SimServer:
             if self._tcp is not None:
                 for ep, reply in self._tcp.expire(self.clock()):
                     self._refuse(ep, reply)
+
+    def _send_arrived(self) -> None:
+        """Pass on what has reached the host by now; drop a client that has gone."""
+        out = self.link.host_take(self.driver.link_time(self.clock()))
+        for ep in self._endpoints():
+            if out:
+                ep.queue(out)
+            if not ep.flush() and ep is not self._pty:
+                self._drop(ep)
 
     def _endpoints(self) -> list[_Endpoint]:
         """Where the device's output goes: the pty, the controlling client, the observers."""
