@@ -114,8 +114,8 @@ while True:
     if data == b"q":
         break
     left = t + delay - time.perf_counter()
-    if left > 2e-4:
-        select.select([], [], [], left - 2e-4)
+    if left > 1e-4:
+        select.select([], [], [], left - 1e-4)
     while time.perf_counter() < t + delay:
         pass
     os.write(master, b"x" * 16)

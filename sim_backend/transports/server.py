@@ -48,9 +48,10 @@ PR_SET_TIMERSLACK = 29
 MAX_PENDING = 4096
 """Output kept for a reader that is not keeping up (or not there); older bytes are lost, as on a
 serial line nobody listens to, so that a program opening the port later sees current data."""
-SPIN_S = 0.0002
+SPIN_S = 0.0001
 """An answer due this soon is waited for by spinning: a sleep of the OS can end 50-200 us late on a
-busy machine, which would be most of a round trip at 1 Mbaud (0.24 ms on the wire)."""
+busy machine, which would be much of a round trip at 1 Mbaud (0.24 ms on the wire). At most this
+much CPU per answer (a host commanding at 1 kHz costs the server 10 % of a core in spinning)."""
 NOTICE_EVERY_S = 5.0
 """The least wall time between two notices that the device falls behind real time."""
 
