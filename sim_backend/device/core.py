@@ -96,6 +96,7 @@ class VirtualDevice:
         self.tx_backlog: Callable[[], int] = lambda: 0
         """Bytes written earlier and still in the transmit ring (the link sets this)."""
         self.tx_ring_bytes = cfg.tx_ring_bytes
+        self._measure_loop = cfg.measure_loop
         self._decoder = p.StreamDecoder()
         self._unknown_seen = 0
         self._isr_tail = b""
@@ -175,7 +176,8 @@ class VirtualDevice:
     def step(self) -> None:
         """One control tick of ``loop()``, then the physics over the tick."""
         dev = self.fw
-        t0 = time.perf_counter_ns() if self.config.measure_loop else 0
+        measure = self._measure_loop
+        t0 = time.perf_counter_ns() if measure else 0
         t_us = self.t_us
         link = self._link_stats
         dropped, overflows = self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF
@@ -190,16 +192,19 @@ class VirtualDevice:
                 fw.bits(w[0].duty_out), fw.bits(w[1].duty_out),
             )  # fmt: skip
         self._motors_apply()
-        if self.config.measure_loop:
+        if measure:
             dev.sched.finish((time.perf_counter_ns() - t0) // 1000)
         if self._rx_drain_ticks and self.ticks % self._rx_drain_ticks == 0 and self._rx_buf:
             data = bytes(self._rx_buf)  # a stalled main loop finally reads its receive ring
             self._rx_buf.clear()
             self._parse(data)
         dev.service_estop(t_us)
-        dev.out.flush_events()
-        self._traced("S", t_us)
-        self._physics()
+        if dev.out.events.ev:
+            dev.out.flush_events()
+        if self.trace is not None:
+            self._traced("S", t_us)
+        d0, d1 = self.motor_duty  # the physics: the applied duties held over the tick
+        self.body.advance(self._dt, d0, d1)
         self.ticks += 1
 
     def drain(self) -> bytes:
@@ -327,11 +332,6 @@ class VirtualDevice:
             f32(g.wz_rad_s), f32(g.normal_n), f32(g.friction_x_n), f32(g.friction_y_n),
             f32(g.phi0_rad), f32(g.phi1_rad), g.contact, 0, 0,
         )  # fmt: skip
-
-    def _physics(self) -> None:
-        """The motors at the applied duties (zero-order hold over the tick), then the body."""
-        d0, d1 = self.motor_duty
-        self.body.advance(self._dt, d0, d1)
 
 
 def _pwm_duty(d: float) -> float:
