@@ -65,7 +65,7 @@ class Serial(protocol_socket.Serial):
         if not text.startswith("OK"):
             self.close()
             reason = text.removeprefix("ERROR").strip() or "refused"
-            raise SerialException(f"eccbridge sim refused {self.portstr}: {reason}")
+            raise SerialException(f"eccbridge sim refused the connection: {reason}")
 
     def _connection(self) -> socket.socket:
         """The socket pyserial's handler opened."""
