@@ -15,6 +15,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
@@ -26,12 +27,14 @@ PROGRESS_EVERY_S = 0.5
 """Seconds of rig time between two progress lines."""
 
 
-def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
+def summary_lines(
+    result: GotoResult, csv: CsvWriter | None, pose: str = "ground truth"
+) -> list[str]:
     """The summary, one fact per line."""
     loop = result.loop
     out = [
         f"target: {result.target_m:+.4f} m",
-        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, ground truth)",
+        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, {pose})",
         f"error: {result.error_m * 1e3:+.1f} mm",
         f"time: {result.time_s:.2f} s, {result.approaches} approach(es)"
         + (", sense of rotation flipped after the first motion" if result.sign_flipped else ""),
@@ -68,6 +71,7 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write every telemetry row to this CSV file.")  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@pose_options
 @rerun_options
 @baud_option
 @connect_options
@@ -82,6 +86,9 @@ def command(
     drive_min: float,
     csv_path: Path | None,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     save_path: Path | None,
     viewer: bool,
     baud: int,
@@ -99,7 +106,8 @@ def command(
     GotoController(target_m, settings)  # validates before the port is opened
     csv: CsvWriter | None = None
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-        require_pose_source(rig)
+        if pose_text == "truth":
+            require_pose_source(rig)
         assert rig.info is not None
         if csv_path is not None:
             csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
@@ -128,19 +136,23 @@ def command(
                     "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
                     f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
             recording = start_recording(rig, save_path, viewer, meta)
-            result = goto(
-                rig,
-                target_m,
-                settings,
-                rate_hz=rate_hz,
-                telemetry_hz=max(100, int(rate_hz)),
-                on_tick=progress,
-            )
+            with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=recording) as pose:
+                result = goto(
+                    rig,
+                    target_m,
+                    settings,
+                    rate_hz=rate_hz,
+                    telemetry_hz=max(100, int(rate_hz)),
+                    pose_source=pose.source,
+                    on_tick=progress,
+                )
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
-    for line in summary_lines(result, csv):
+    for line in summary_lines(result, csv, pose.label) + (
+        [pose.summary()] if pose.summary() else []
+    ):
         click.echo(line)

@@ -23,6 +23,7 @@ from click._termui_impl import ProgressBar
 from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.cli.values import FiniteFloat
@@ -127,6 +128,7 @@ class RunSummary:
               help="Telemetry rate asked for (the device may grant less).")  # fmt: skip
 @click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@pose_options
 @rerun_options
 @baud_option
 @connect_options
@@ -139,6 +141,9 @@ def command(
     rate_hz: int,
     reconnect: bool,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     save_path: Path | None,
     viewer: bool,
     baud: int,
@@ -153,18 +158,23 @@ def command(
         import eccbridge.recording.rerun_logger  # noqa: F401
     summary = RunSummary()
     ended: EccbridgeError | None = None
-    with open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig:
+    with (
+        open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig,
+        open_pose(rig, pose_text, calib_path, pose_lost_s) as pose,
+    ):
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
-            summary.csv = CsvWriter(csv_path, truth=truth)
+            summary.csv = CsvWriter(csv_path, truth=truth, **pose.csv_columns())
         recording = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
                     "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
                     f"reconnect {reconnect}"}  # fmt: skip
             recording = start_recording(rig, save_path, viewer, meta)
+            pose.record_to(recording)
             rig.add_listener(summary)
+            rig.add_listener(pose.watchdog)
             rig.reset_encoders()  # the wheels hang still: angle 0 is the paper's phi = 0
             rig.set_telemetry(rate_hz, ground_truth=truth)
             progress: ProgressBar[int] = click.progressbar(
@@ -191,10 +201,11 @@ def command(
                     ended = exc  # the device ended the run: summary first, then the error
         finally:
             rig.remove_listener(summary)
+            rig.remove_listener(pose.watchdog)
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
             if summary.csv is not None:
                 summary.csv.close()
-        for line in summary.lines(rig, profile, ended):
+        for line in summary.lines(rig, profile, ended) + pose.summary_lines():
             click.echo(line)
         if save_path is not None:
             click.echo(f"recording: {save_path} (open it with: rerun {save_path})")

@@ -7,6 +7,8 @@ with a dozen series is a wall of tiny plots). A user's own layout, once changed,
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import rerun.blueprint as rrb
 
 # Entity paths: shared by the live logger, replay and simulate, so one layout fits them all.
@@ -28,16 +30,18 @@ TORQUE = "truth/torque"
 CONTACT = "truth/contact"
 
 
-def default_blueprint() -> rrb.Blueprint:
+def default_blueprint(*, extra_left: Sequence[rrb.View] = ()) -> rrb.Blueprint:
     """Drawing and metadata on the left; speeds, duties, displacement and forces on the right.
 
     The less used series (angles, encoder counts, status flags and modes, heading, contact) sit
     in tabs under the main plots, so every series is one click away and none is squeezed.
+    ``extra_left`` views (the camera's, :mod:`eccbridge.vision.rerun_view`) go under the drawing.
     """
     left = rrb.Vertical(
         rrb.Spatial2DView(origin=RIG, name="rig (top view, dials: true wheel angles)"),
+        *extra_left,
         rrb.TextDocumentView(origin=META, name="metadata"),
-        row_shares=[3, 1],
+        row_shares=[3, *([3] * len(extra_left)), 1],
     )
     right = rrb.Vertical(
         rrb.TimeSeriesView(

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -30,17 +31,27 @@ def _f(x: float) -> str:
 
 
 class CsvWriter:
-    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns).
+    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns,
+    ``extra_columns`` more columns whose values ``extra(sample)`` gives, e.g. a camera's pose).
 
     A path that cannot be opened is a :class:`UsageError` naming it, for every command alike.
     """
 
-    def __init__(self, path: Path, *, truth: bool = False, flush_s: float = 0.1) -> None:
+    def __init__(
+        self,
+        path: Path,
+        *,
+        truth: bool = False,
+        flush_s: float = 0.1,
+        extra_columns: Sequence[str] = (),
+        extra: Callable[[Sample], Sequence[float]] | None = None,
+    ) -> None:
         self.path = path
         self.truth = truth
+        self.extra = extra if extra_columns else None
         self.flush_s = flush_s
         self.rows = 0
-        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
+        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ()) + tuple(extra_columns)
         try:
             self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
             self._write(",".join(columns) + "\n")
@@ -65,6 +76,8 @@ class CsvWriter:
         if self.truth:
             g = sample.truth
             row += ",nan,nan,nan" if g is None else f",{_f(g.x_m)},{_f(g.y_m)},{_f(g.theta_rad)}"
+        if self.extra is not None:
+            row += "".join(f",{_f(v)}" for v in self.extra(sample))
         self._write(row + "\n")  # line-buffered: reaches the OS at once
         self.rows += 1
         now = time.monotonic()

@@ -414,6 +414,11 @@ class Rig:
         """How long one try of a command waits for its answer (fixed, or from the round trip)."""
         return self.round_trip.timeout_s
 
+    @property
+    def port(self) -> SerialPort:
+        """The open port itself, for tools that look behind it (the simulated camera)."""
+        return self._port
+
     def _settle(self) -> None:
         """Mark the waiters whose condition holds, whose deadline passed, or who must give up.
 
