@@ -110,7 +110,7 @@ class LiveCamera:
         led: LedSource | None = None,
         lockstep: bool = True,
         start_index: int | None = None,
-        max_wait_s: float = 5.0,
+        max_wait_s: float = 2.0,
     ) -> None:
         self.spec = spec or CameraSpec()
         self.scene = scene or Scene()

@@ -140,8 +140,8 @@ class Renderer:
         h, w = spec.height_px, spec.width_px
         self._noise: list[tuple[U8Array, U8Array]] = []
         for _ in range(NOISE_POOL if spec.noise > 0 else 0):
-            n = np.round(rng.normal(0.0, spec.noise, (h + NOISE_PAD, w + NOISE_PAD)))
-            n = np.clip(n, -255, 255)
+            n = rng.standard_normal((h + NOISE_PAD, w + NOISE_PAD), dtype=np.float32)
+            n = np.clip(np.round(n * spec.noise), -255, 255)
             self._noise.append(
                 (np.maximum(n, 0).astype(np.uint8), np.maximum(-n, 0).astype(np.uint8))
             )
@@ -200,8 +200,13 @@ class Renderer:
         spec, sc = self.spec, self.scene
         rng = np.random.default_rng(spec.seed + 104729)
         tex_px = 1024
-        coarse = cv2.GaussianBlur(rng.normal(0, 1, (tex_px, tex_px)), (0, 0), 24)
-        fine = cv2.GaussianBlur(rng.normal(0, 1, (tex_px, tex_px)), (0, 0), 1.5)
+        # blotches: smooth noise drawn small and enlarged (a wide blur at full size is slow)
+        coarse = cv2.resize(
+            cv2.GaussianBlur(rng.normal(0, 1, (64, 64)), (0, 0), 1.5),
+            (tex_px, tex_px),
+            interpolation=cv2.INTER_CUBIC,
+        )
+        fine = cv2.GaussianBlur(rng.normal(0, 1, (tex_px, tex_px)).astype(np.float32), (0, 0), 1.5)
         tex = coarse / (coarse.std() + 1e-12) * 0.7 + fine / (fine.std() + 1e-12) * 0.3
         tex = np.clip(sc.floor_grey + sc.floor_contrast * tex, 0, 255).astype(np.uint8)
         # The texture covers 2 m x 2 m of floor around the camera's centre.

@@ -22,6 +22,7 @@ import click
 from eccbridge.control.loop import Pose, PoseSource, truth_pose
 from eccbridge.errors import UsageError
 from eccbridge.rig import Rig, Sample
+from eccbridge.vision.live import StalePose
 from eccbridge.vision.sources import POSE_HELP, PoseSpec, parse_pose
 
 if TYPE_CHECKING:
@@ -64,6 +65,7 @@ class OpenedPose:
     summary: Callable[[], str] = lambda: ""
     latest: Callable[[], Pose | None] = lambda: None
     attach: Callable[[RerunLogger], None] | None = None
+    state: StalePose | None = None
 
     def record_to(self, recording: RerunLogger | None) -> None:
         """Send the camera's frames to ``recording`` too (nothing for other sources)."""
@@ -92,20 +94,22 @@ class OpenedPose:
 
         return {"extra_columns": POSE_COLUMNS, "extra": values}
 
-    def summary_lines(self) -> list[str]:
-        """The source's own summary (frames, latency...) as lines; none for the ground truth."""
-        text = self.summary()
-        return [text] if text else []
+    def wait_first(self, rig: Rig) -> None:
+        """Wait (on the rig's clock) until the source has seen the body, or raise why not:
+        a controller should start with a pose, and a source that never sees the body should
+        say so itself rather than leave the controller to find no pose."""
+        st = self.state
+        if st is None:
+            return
+        rig.wait_for(lambda: st.seen_s is not None or st.error is not None or st.ended,
+                     st.first_pose_s + 0.1)  # fmt: skip
+        while st.check() is None:  # not seen within first_pose_s: check() raises
+            rig.sleep(0.05)
 
-    def __post_init__(self) -> None:
-        def watchdog(sample: Sample) -> None:
-            if not self.is_truth:
-                self.source(sample)
-
-        self.watchdog = watchdog
+    def watchdog(self, sample: Sample) -> None:
         """A rig listener that raises when the source lost the body (``run``: the rig then
-        reports it at its next check and the wheels stop); one object, so that it can be
-        removed again."""
+        reports it at its next check and the wheels stop)."""
+        self.source(sample)
 
 
 class _DeviceTime:
@@ -144,7 +148,9 @@ def open_pose(
 
         udp = UdpPoseSource(spec.port, spec.target, clock=rig.clock, lost_after_s=lost_s).start()
         try:
-            yield OpenedPose(spec, udp, udp.summary, lambda: udp.state.pose)
+            opened = OpenedPose(spec, udp, udp.summary, lambda: udp.state.pose, state=udp.state)
+            opened.wait_first(rig)
+            yield opened
         finally:
             udp.close()
         return
@@ -199,10 +205,12 @@ def _camera(
         box = None if led is None else (led.x_px, led.y_px, led.radius_px)
         source.recorder = CameraLogger(recording.rec, led=box)
 
-    opened = OpenedPose(spec, source, source.summary, lambda: source.state.pose, attach)
+    opened = OpenedPose(spec, source, source.summary, lambda: source.state.pose, attach,
+                        source.state)  # fmt: skip
     opened.record_to(recording)
     source.start()
     try:
+        opened.wait_first(rig)
         yield opened
     finally:
         rig.remove_listener(device_time)

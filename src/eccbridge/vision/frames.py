@@ -15,7 +15,6 @@ the break and then reports it. :class:`CameraFrames` opens a camera by index or 
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,10 +24,9 @@ import numpy as np
 import numpy.typing as npt
 
 from eccbridge.vision.errors import CameraOpenError, VideoError
+from eccbridge.vision.opencv import quiet_opencv
 
 U8Array = npt.NDArray[np.uint8]
-os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # libav's own messages would break the
-# one-line errors (a truncated file makes it print "overread" lines)
 
 
 class Frame(Protocol):
@@ -80,6 +78,7 @@ class VideoFile:
     def __init__(self, path: Path) -> None:
         import cv2
 
+        quiet_opencv()
         self.path = path
         if not path.is_file():
             raise VideoError(f"{path}: no such video file")
@@ -175,6 +174,7 @@ class CameraFrames:
     ) -> None:
         import cv2
 
+        quiet_opencv()
         self.name = spec
         target = parse_camera(spec)
         self._cap = cv2.VideoCapture(target)

@@ -42,6 +42,10 @@ log = logging.getLogger(__name__)
 
 SPEED_WINDOW_S = 0.05
 """The body's speed is the slope of its position over this much of the latest frames."""
+STILL_WINDOW_S = 0.1
+"""The body is still when its positions over this much of the latest frames agree..."""
+STILL_PX = 0.4
+"""... to within this many pixels (and 0.2 mm): the tracking's noise, not a motion."""
 
 
 class StalePose:
@@ -125,6 +129,7 @@ class CameraPoseSource:
         self.frames_found = 0
         self.first: Pose | None = None
         self._tracker: Tracker | None = None
+        self._px_per_m = 1000.0
         self._history: deque[tuple[float, float, float]] = deque()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"eccbridge-{name}", daemon=True)
@@ -176,6 +181,7 @@ class CameraPoseSource:
                 self.calib.residual_px,
             )
         self.calib.check_size(*self.frames.size, what=self.name)
+        self._px_per_m = self.calib.px_per_m
         return Tracker(self.calib)
 
     def _track(self, image: object, index: int, t_cam_s: float) -> None:
@@ -207,18 +213,27 @@ class CameraPoseSource:
             self.recorder = None
 
     def _pose(self, obs: Observation, t_s: float) -> Pose:
+        """The pose with the body's speed along x (the slope over the last frames) and whether
+        it is still (its last positions agree within the tracking's noise): a controller must
+        not take the noise of a resting body for motion."""
         hist = self._history
         hist.append((t_s, obs.x_m, obs.y_m))
-        while len(hist) > 2 and hist[0][0] < t_s - SPEED_WINDOW_S:
+        while len(hist) > 2 and hist[0][0] < t_s - max(SPEED_WINDOW_S, STILL_WINDOW_S):
             hist.popleft()
+        recent = [h for h in hist if h[0] >= t_s - SPEED_WINDOW_S]
         vx = None
-        if len(hist) >= 2 and hist[-1][0] > hist[0][0]:
-            ts = [h[0] for h in hist]
+        if len(recent) >= 2 and recent[-1][0] > recent[0][0]:
+            ts = [h[0] for h in recent]
             tm = statistics.fmean(ts)
             den = sum((t - tm) ** 2 for t in ts)
-            xm = statistics.fmean(h[1] for h in hist)
-            vx = sum((h[0] - tm) * (h[1] - xm) for h in hist) / den if den > 0 else None
-        return Pose(t_s, obs.x_m, obs.y_m, obs.theta_rad, vx, None)
+            xm = statistics.fmean(h[1] for h in recent)
+            vx = sum((h[0] - tm) * (h[1] - xm) for h in recent) / den if den > 0 else None
+        still = None
+        if len(hist) >= 3 and hist[-1][0] - hist[0][0] >= 0.8 * STILL_WINDOW_S:
+            limit = max(0.0002, STILL_PX / self._px_per_m)
+            xs, ys = [h[1] for h in hist], [h[2] for h in hist]
+            still = max(xs) - min(xs) < limit and max(ys) - min(ys) < limit
+        return Pose(t_s, obs.x_m, obs.y_m, obs.theta_rad, vx, still)
 
     # ------------------------------------------------------------------ the end
 

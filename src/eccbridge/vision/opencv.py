@@ -8,6 +8,7 @@ the extra rather than an ``ImportError``'s traceback.
 from __future__ import annotations
 
 import importlib
+import os
 
 from eccbridge.vision.errors import MissingExtraError
 
@@ -22,3 +23,12 @@ def require_opencv(what: str = "this command") -> None:
         raise MissingExtraError(
             f"{what} needs OpenCV, the 'vision' extra: {INSTALL_HINT}"
         ) from None
+
+
+def quiet_opencv() -> None:
+    """Keep OpenCV's and libav's own warnings off the terminal: a camera that does not open or
+    a truncated file is reported once, in our own one line (an error still reaches us)."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    import cv2
+
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
