@@ -144,11 +144,19 @@ def test_the_source_keeps_the_import_rules() -> None:
         # The whole simulator loads no host module beyond the bottom layer.
         (
             "import sim_backend.transports.protocol_sim, sim_backend.transports.server, "
-            "sim_backend.device.core, sim_backend.avr.device",
+            "sim_backend.device.core, sim_backend.avr.device, sim_backend.camera.live, "
+            "sim_backend.camera.video, sim_backend.camera.board, sim_backend.camera.options",
             ("eccbridge", *BOTTOM),
         ),
         # The host's device-facing side loads no simulator module.
         ("import eccbridge.cli, eccbridge.rig, eccbridge.control, eccbridge.recording", None),
+        # The camera side (tracking, calibration, sync, live sources) loads no simulator module.
+        (
+            "import eccbridge.vision.tracker, eccbridge.vision.live, eccbridge.vision.offline, "
+            "eccbridge.vision.udp, eccbridge.vision.rerun_view, eccbridge.vision.sheet, "
+            "eccbridge.cli.poseopts, eccbridge.cli.track, eccbridge.cli.goto, eccbridge.cli.run",
+            None,
+        ),
     ],
 )
 def test_imports_at_run_time(entry: str, allowed: tuple[str, ...] | None) -> None:

@@ -17,9 +17,9 @@ from click.testing import CliRunner
 
 pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
 
-from eccbridge.cli import main  # noqa: E402
-from eccbridge.vision import calibration as cal  # noqa: E402
-from eccbridge.vision.errors import CalibrationError  # noqa: E402
+from eccbridge.cli import main
+from eccbridge.vision import calibration as cal
+from eccbridge.vision.errors import CalibrationError
 
 SMALL = ("--camera", "size=320x240")
 
@@ -41,7 +41,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     tmp = tmp_path_factory.mktemp("small")
     video, calib = tmp / "still.avi", tmp / "c.toml"
     assert invoke("track", "simulate", "--out", str(video), "--still", "1.0", *SMALL)[0] == 0
-    code, out, err = invoke("track", "calibrate", str(video), "--out", str(calib))
+    code, _out, err = invoke("track", "calibrate", str(video), "--out", str(calib))
     assert code == 0, err
     return video, calib
 
@@ -63,7 +63,7 @@ def test_truncated_video_keeps_every_frame_before_the_break(
     cut = tmp_path / "cut.avi"
     cut.write_bytes(data[: len(data) // 2])
     track = tmp_path / "t.csv"
-    code, out, err = invoke("track", str(cut), "--calib", str(calib), "--csv", str(track))
+    code, _out, err = invoke("track", str(cut), "--calib", str(calib), "--csv", str(track))
     one_line(err, code, 2, "breaks after frame")
     assert "frames before it are tracked in" in err
     with track.open() as fh:
@@ -75,8 +75,17 @@ def test_truncated_video_keeps_every_frame_before_the_break(
 
 def test_no_marker_in_any_frame(tmp_path: Path, small: tuple[Path, Path]) -> None:
     away = tmp_path / "away.avi"  # the camera looks at bare floor, 3 m from the rig
-    code, _, err = invoke("track", "simulate", "--out", str(away), "--still", "0.3", *SMALL,
-                          "--camera", "centre_x_m=3")  # fmt: skip
+    code, _, err = invoke(
+        "track",
+        "simulate",
+        "--out",
+        str(away),
+        "--still",
+        "0.3",
+        *SMALL,
+        "--camera",
+        "centre_x_m=3",
+    )
     assert code == 0, err
     track = tmp_path / "t.csv"
     code, _, err = invoke("track", str(away), "--calib", str(small[1]), "--csv", str(track))
@@ -92,8 +101,17 @@ def test_calibration_for_another_camera_size(tmp_path: Path, small: tuple[Path, 
     assert invoke("track", "simulate", "--out", str(big), "--still", "0.1")[0] == 0
     code, _, err = invoke("track", str(big), "--calib", str(small[1]))
     one_line(err, code, 2, "the calibration is for 320x240 pictures")
-    code, _, err = invoke("goto", "--port", "sim://?lockstep=1", "--target", "0.05",
-                          "--pose", "camera:sim", "--calib", str(small[1]))  # fmt: skip
+    code, _, err = invoke(
+        "goto",
+        "--port",
+        "sim://?lockstep=1",
+        "--target",
+        "0.05",
+        "--pose",
+        "camera:sim",
+        "--calib",
+        str(small[1]),
+    )
     one_line(err, code, 2, "the calibration is for 320x240 pictures, camera:sim is 640x480")
 
 
@@ -102,13 +120,17 @@ def test_calibration_for_another_camera_size(tmp_path: Path, small: tuple[Path, 
     [
         (lambda t: t.replace("version = 1", "version = 7"), "version must be 1"),
         (lambda t: t.replace("homography = [[", "homography = [[[", 1), "not a valid TOML"),
-        (lambda t: t.replace("width_px = 320", "width_px = \"wide\""), "missing or bad entry"),
-        (lambda t: t + "\n[[layout.case]]\nid = 1\nx_m = 0\ny_m = 0\nside_m = 0.03\n",
-         "marker ids must be distinct"),
-        (lambda t: "\n".join(x for x in t.splitlines() if not x.startswith("homography")),
-         "homography must be 3x3"),
+        (lambda t: t.replace("width_px = 320", 'width_px = "wide"'), "missing or bad entry"),
+        (
+            lambda t: t + "\n[[layout.case]]\nid = 1\nx_m = 0\ny_m = 0\nside_m = 0.03\n",
+            "marker ids must be distinct",
+        ),
+        (
+            lambda t: "\n".join(x for x in t.splitlines() if not x.startswith("homography")),
+            "homography must be 3x3",
+        ),
     ],
-)  # fmt: skip
+)
 def test_broken_calibration_files(tmp_path: Path, small: tuple[Path, Path], edit, needle) -> None:  # type: ignore[no-untyped-def]
     bad = tmp_path / "bad.toml"
     bad.write_text(edit(small[1].read_text()))
@@ -135,8 +157,19 @@ def test_plain_scale_and_a_loose_marker(tmp_path: Path, small: tuple[Path, Path]
     with pytest.raises(CalibrationError, match="like 60px=10mm"):
         cal.from_scale("60 pixels", 640, 480)
     # marker 1 of the rig, 30 mm, as a loose marker: its centre is the frame's origin
-    code, out, err = invoke("track", "calibrate", str(small[0]), "--out", str(tmp_path / "m.toml"),
-                            "--method", "marker", "--marker", "1", "--marker-size", "30")  # fmt: skip
+    code, _out, err = invoke(
+        "track",
+        "calibrate",
+        str(small[0]),
+        "--out",
+        str(tmp_path / "m.toml"),
+        "--method",
+        "marker",
+        "--marker",
+        "1",
+        "--marker-size",
+        "30",
+    )
     assert code == 0, err
     m, rig = cal.load(tmp_path / "m.toml"), cal.load(small[1])
     centre_px = rig.to_pixels([[-0.048, 0.045]])  # marker 1's centre in the rig's frame
@@ -145,8 +178,9 @@ def test_plain_scale_and_a_loose_marker(tmp_path: Path, small: tuple[Path, Path]
 
 
 def test_a_camera_that_does_not_open() -> None:
-    code, _, err = invoke("goto", "--port", "sim://?lockstep=1", "--target", "0.05",
-                          "--pose", "camera:57")  # fmt: skip
+    code, _, err = invoke(
+        "goto", "--port", "sim://?lockstep=1", "--target", "0.05", "--pose", "camera:57"
+    )
     one_line(err, code, 3, "camera '57' does not open")
 
 
@@ -166,8 +200,17 @@ def test_bad_pose_options(pose: str, needle: str) -> None:
 
 
 def test_camera_sim_needs_an_in_process_simulated_rig() -> None:
-    code, _, err = invoke("goto", "--port", "loop://", "--target", "0.05", "--pose", "camera:sim",
-                          "--connect-timeout", "0.2")  # fmt: skip
+    code, _, err = invoke(
+        "goto",
+        "--port",
+        "loop://",
+        "--target",
+        "0.05",
+        "--pose",
+        "camera:sim",
+        "--connect-timeout",
+        "0.2",
+    )
     assert code in (2, 3), err  # loop:// has no device to answer HELLO (3) or no body (2)
     assert err.count("\n") == 1
 

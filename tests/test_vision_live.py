@@ -18,12 +18,12 @@ from click.testing import CliRunner
 
 pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
 
-import sim_backend.camera.live as sim_live  # noqa: E402
-from eccbridge.cli import main  # noqa: E402
-from eccbridge.vision.udp import UdpPoseSource, parse_line  # noqa: E402
+import sim_backend.camera.live as sim_live
+from eccbridge.cli import main
+from eccbridge.vision.udp import UdpPoseSource, parse_line
 
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))
-from backends import firmware_elf  # noqa: E402
+from backends import firmware_elf
 
 PROFILES = Path(__file__).resolve().parents[1] / "examples" / "profiles"
 
@@ -54,8 +54,9 @@ def test_goto_on_the_firmware_with_the_camera_alone(
 
     links = watch_camera(monkeypatch)
     port = f"sim://?firmware={firmware_elf()}&lockstep=1"
-    code, out, err = invoke("goto", "--port", port, "--target", str(target), "--pose",
-                            "camera:sim", "--no-progress")  # fmt: skip
+    code, out, err = invoke(
+        "goto", "--port", port, "--target", str(target), "--pose", "camera:sim", "--no-progress"
+    )
     assert code == 0, err
     tap = links[0].device
     assert isinstance(tap, sim_live.CameraTap) and isinstance(tap.inner, FirmwareDevice)
@@ -75,9 +76,18 @@ def test_marker_lost_stops_the_wheels_and_says_why(
 ) -> None:
     """The camera looks 15 cm behind the start: driving on, the body leaves its view."""
     links = watch_camera(monkeypatch)
-    code, _, err = invoke("goto", "--port", "sim://?lockstep=1", "--target", "0.3", "--pose",
-                          "camera:sim?centre_x_m=-0.15&size=320x240", "--pose-lost", "0.3",
-                          "--no-progress")  # fmt: skip
+    code, _, err = invoke(
+        "goto",
+        "--port",
+        "sim://?lockstep=1",
+        "--target",
+        "0.3",
+        "--pose",
+        "camera:sim?centre_x_m=-0.15&size=320x240",
+        "--pose-lost",
+        "0.3",
+        "--no-progress",
+    )
     assert code == 9, err
     assert err.count("\n") == 1 and "the body was lost" in err and "wheels stopped" in err
     device = links[0].device.inner
@@ -89,10 +99,22 @@ def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> 
     import rerun as rr
 
     path, rrd = tmp_path / "run.csv", tmp_path / "run.rrd"
-    code, out, err = invoke("run", "--port", "sim://?lockstep=1", "--profile",
-                            str(PROFILES / "forth.toml"), "--duration", "2", "--pose",
-                            "camera:sim?size=320x240", "--csv", str(path), "--save", str(rrd),
-                            "--no-progress")  # fmt: skip
+    code, out, err = invoke(
+        "run",
+        "--port",
+        "sim://?lockstep=1",
+        "--profile",
+        str(PROFILES / "forth.toml"),
+        "--duration",
+        "2",
+        "--pose",
+        "camera:sim?size=320x240",
+        "--csv",
+        str(path),
+        "--save",
+        str(rrd),
+        "--no-progress",
+    )
     assert code == 0, err
     assert "camera:sim: " in out and "the case found in" in out
     with path.open() as fh:
@@ -105,8 +127,13 @@ def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> 
     for chunk in rr.chunk.RrdReader(rrd).stream():
         if not chunk.is_static:
             rows_of[chunk.entity_path] = rows_of.get(chunk.entity_path, 0) + chunk.num_rows
-    for e in ("/camera/image", "/camera/image/markers", "/rig/tracked", "/rig/body",
-              "/vision/latency"):  # fmt: skip
+    for e in (
+        "/camera/image",
+        "/camera/image/markers",
+        "/rig/tracked",
+        "/rig/body",
+        "/vision/latency",
+    ):
         assert rows_of.get(e, 0) > 0, (e, sorted(rows_of))
 
 
@@ -158,8 +185,18 @@ def test_a_udp_source_that_goes_silent_stops_the_run() -> None:
         port = s.getsockname()[1]  # a free port (released for the command to take)
     stop = threading.Event()
     sender = _sender(port, 1.0, stop)
-    code, _, err = invoke("run", "--port", "sim://", "--profile", str(PROFILES / "forth.toml"),
-                          "--pose", f"udp:{port}", "--pose-lost", "0.3", "--no-progress")  # fmt: skip
+    code, _, err = invoke(
+        "run",
+        "--port",
+        "sim://",
+        "--profile",
+        str(PROFILES / "forth.toml"),
+        "--pose",
+        f"udp:{port}",
+        "--pose-lost",
+        "0.3",
+        "--no-progress",
+    )
     stop.set()
     sender.join(2)
     assert code == 9, err

@@ -95,7 +95,9 @@ def test_scene_and_tracker_layout_agree() -> None:
 def _detect(image: np.ndarray) -> dict[int, np.ndarray]:
     d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
     corners, ids, _ = cv2.aruco.ArucoDetector(d).detectMarkers(image)
-    return {} if ids is None else {int(i): c.reshape(4, 2) for i, c in zip(ids.ravel(), corners)}
+    if ids is None:
+        return {}
+    return {int(i): c.reshape(4, 2) for i, c in zip(ids.ravel(), corners, strict=True)}
 
 
 @pytest.mark.parametrize("spec", [CameraSpec(), CameraSpec(tilt_deg=8, k1=-0.15, noise=3)])

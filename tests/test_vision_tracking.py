@@ -19,7 +19,7 @@ from click.testing import CliRunner
 
 pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
 
-from eccbridge.cli import main  # noqa: E402
+from eccbridge.cli import main
 
 PROFILES = Path(__file__).resolve().parents[1] / "examples" / "profiles"
 # Each run's camera looks at the middle of where that run goes (the forth run travels 0.19 m
@@ -43,15 +43,17 @@ class Filmed:
 def film(tmp: Path, name: str, camera: tuple[str, ...], profile: str, led: bool) -> Filmed:
     opts = [x for c in camera for x in ("--camera", c)]
     still = tmp / f"{name}-still.avi"
-    code, out, err = invoke("track", "simulate", "--out", str(still), "--still", "0.5", *opts)
+    code, _, err = invoke("track", "simulate", "--out", str(still), "--still", "0.5", *opts)
     assert code == 0, err
     calib = tmp / f"{name}.toml"
-    code, out, err = invoke("track", "calibrate", str(still), "--out", str(calib),
-                            *(["--led", "auto"] if led else []))  # fmt: skip
+    code, _, err = invoke(
+        "track", "calibrate", str(still), "--out", str(calib), *(["--led", "auto"] if led else [])
+    )
     assert code == 0, err
     video, run = tmp / f"{name}.avi", tmp / f"{name}.csv"
-    code, out, err = invoke("track", "simulate", "--out", str(video), "--profile", profile,
-                            "--run", str(run), *opts)  # fmt: skip
+    code, _, err = invoke(
+        "track", "simulate", "--out", str(video), "--profile", profile, "--run", str(run), *opts
+    )
     assert code == 0, err
     return Filmed(video, video.with_suffix(".truth.csv"), run, calib)
 
@@ -78,8 +80,19 @@ def test_tracked_pose_against_true_pose(run: str, tmp_path: Path) -> None:
     f = film(tmp_path, run, CAMERAS[run], str(PROFILES / f"{run}.toml"), led=run == "rotate")
     merged, rrd = tmp_path / "merged.csv", tmp_path / "t.rrd"
     save = ["--save", str(rrd)] if run == "rotate" else []
-    code, out, err = invoke("track", str(f.video), "--calib", str(f.calib), "--csv", str(merged),
-                            "--truth", str(f.truth), "--run", str(f.run), *save)  # fmt: skip
+    code, out, err = invoke(
+        "track",
+        str(f.video),
+        "--calib",
+        str(f.calib),
+        "--csv",
+        str(merged),
+        "--truth",
+        str(f.truth),
+        "--run",
+        str(f.run),
+        *save,
+    )
     assert code == 0, err
     print(f"{run}: {out}")
     pos_rms, head_rms, pos_worst, head_worst = accuracy(out)
@@ -123,12 +136,14 @@ def test_sync_recovers_a_camera_clock_off_and_drifting(tmp_path: Path) -> None:
     code, _, err = invoke("track", "calibrate", str(still), "--out", str(calib), "--led", "auto")
     assert code == 0, err
     video, run = tmp_path / "v.avi", tmp_path / "run.csv"
-    code, _, err = invoke("track", "simulate", "--out", str(video), "--still", "6", "--run",
-                          str(run), *opts)  # fmt: skip
+    code, _, err = invoke(
+        "track", "simulate", "--out", str(video), "--still", "6", "--run", str(run), *opts
+    )
     assert code == 0, err
     merged = tmp_path / "merged.csv"
-    code, out, err = invoke("track", str(video), "--calib", str(calib), "--run", str(run),
-                            "--csv", str(merged))  # fmt: skip
+    code, out, err = invoke(
+        "track", str(video), "--calib", str(calib), "--run", str(run), "--csv", str(merged)
+    )
     assert code == 0, err
     m = re.search(r"sync \(led[^)]*\): camera clock ([+-][\d.]+) s off, drift ([+-]\d+) ppm", out)
     assert m, out
@@ -156,6 +171,14 @@ def _check_recording(rrd: Path) -> None:
     for chunk in rr.chunk.RrdReader(rrd).stream():
         if not chunk.is_static:
             entities[chunk.entity_path] = entities.get(chunk.entity_path, 0) + chunk.num_rows
-    for e in ("/camera/image", "/camera/image/markers", "/rig/tracked", "/rig/true",
-              "/rig/body", "/vision/pose", "/vision/error", "/telemetry/speed/w1"):  # fmt: skip
+    for e in (
+        "/camera/image",
+        "/camera/image/markers",
+        "/rig/tracked",
+        "/rig/true",
+        "/rig/body",
+        "/vision/pose",
+        "/vision/error",
+        "/telemetry/speed/w1",
+    ):
         assert entities.get(e, 0) > 0, (e, sorted(entities))

@@ -25,6 +25,10 @@ MIN_CONTRAST = 20.0
 """Grey levels between black border and white quiet zone below which an edge is not trusted."""
 MAX_SHIFT_PX = 2.0
 """A refined corner further than this from ArUco's is a failed fit; the marker keeps ArUco's."""
+_NEXT = np.array([1, 2, 3, 0])
+_PREV = np.array([3, 0, 1, 2])
+_ALONG = np.linspace(0.2, 0.8, SAMPLES)
+_OFFSETS = np.arange(-HALF_PROFILE_PX, HALF_PROFILE_PX + 1e-9, STEP_PX)
 
 
 def _bilinear(image: npt.NDArray[np.uint8], x: FloatArray, y: FloatArray) -> FloatArray:
@@ -46,28 +50,25 @@ def refine_corners(image: npt.NDArray[np.uint8], corners: FloatArray) -> FloatAr
     if len(quads) == 0:
         return quads.copy()
     a = quads
-    d = np.roll(quads, -1, axis=1) - a  # side k runs from corner k to corner k+1
+    d = quads[:, _NEXT] - a  # side k runs from corner k to corner k+1
     length = np.hypot(d[..., 0], d[..., 1])
     t = d / np.maximum(length, 1e-9)[..., None]
     normal = np.stack((-t[..., 1], t[..., 0]), axis=-1)
     inward = ((quads.mean(axis=1, keepdims=True) - a) * normal).sum(axis=-1) > 0
     normal[inward] *= -1.0  # every normal points out of the marker: black to white
-    along = np.linspace(0.2, 0.8, SAMPLES)
-    offsets = np.arange(-HALF_PROFILE_PX, HALF_PROFILE_PX + 1e-9, STEP_PX)
-    base = a[:, :, None, :] + along[None, None, :, None] * d[:, :, None, :]  # (n, 4, S, 2)
-    pts = base[:, :, :, None, :] + offsets[None, None, None, :, None] * normal[:, :, None, None, :]
+    base = a[:, :, None, :] + _ALONG[None, None, :, None] * d[:, :, None, :]  # (n, 4, S, 2)
+    pts = base[:, :, :, None, :] + _OFFSETS[None, None, None, :, None] * normal[:, :, None, None, :]
     prof = _bilinear(image, pts[..., 0], pts[..., 1])  # (n, 4, S, P)
     inner = prof[..., :2].mean(axis=-1, keepdims=True)
     outer = prof[..., -2:].mean(axis=-1, keepdims=True)
     contrast = outer - inner
     level = (prof - inner) / np.maximum(contrast, 1e-9) - 0.5
-    above = level >= 0
-    idx = np.argmax(above, axis=-1)
-    i1 = np.clip(idx, 1, len(offsets) - 1)
-    l0 = np.take_along_axis(level, (i1 - 1)[..., None], -1)[..., 0]
-    l1 = np.take_along_axis(level, i1[..., None], -1)[..., 0]
+    idx = np.argmax(level >= 0, axis=-1)
+    i1 = np.clip(idx, 1, len(_OFFSETS) - 1)
+    grid = np.ogrid[tuple(slice(0, n) for n in i1.shape)]
+    l0, l1 = level[(*grid, i1 - 1)], level[(*grid, i1)]
     ok = (idx > 0) & (l1 >= 0) & (l0 < 0) & (contrast[..., 0] >= MIN_CONTRAST)
-    pos = offsets[i1 - 1] + l0 / np.where(ok, l0 - l1, 1.0) * STEP_PX
+    pos = _OFFSETS[i1 - 1] + l0 / np.where(ok, l0 - l1, 1.0) * STEP_PX
     edge = base + pos[..., None] * normal[:, :, None, :]  # (n, 4, S, 2)
     w = ok.astype(np.float64)
     count = w.sum(axis=-1)
@@ -79,11 +80,11 @@ def refine_corners(image: npt.NDArray[np.uint8], corners: FloatArray) -> FloatAr
     angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
     direction = np.stack((np.cos(angle), np.sin(angle)), axis=-1)  # (n, 4, 2)
     # corner k is where side k-1 (ending at it) meets side k (starting from it)
-    p1, d1 = np.roll(mean, 1, axis=1), np.roll(direction, 1, axis=1)
+    p1, d1 = mean[:, _PREV], direction[:, _PREV]
     p2, d2 = mean, direction
-    det = d1[..., 0] * -d2[..., 1] - d1[..., 1] * -d2[..., 0]
+    det = d1[..., 1] * d2[..., 0] - d1[..., 0] * d2[..., 1]
     rhs = p2 - p1
-    s = (rhs[..., 0] * -d2[..., 1] - rhs[..., 1] * -d2[..., 0]) / np.where(
+    s = (rhs[..., 1] * d2[..., 0] - rhs[..., 0] * d2[..., 1]) / np.where(
         np.abs(det) > 1e-6, det, 1.0
     )
     fixed = p1 + s[..., None] * d1

@@ -100,6 +100,13 @@ class VideoFile:
         """Why the video ended early (None while it reads, or when it ended as promised)."""
         self._last_t = -math.inf
         self._ended = False
+        self._cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)  # the decoder's own luma: no colour round trip
+        self._first: tuple[bool, object] | None = self._cap.read()
+        if self._first[0] and np.asarray(self._first[1]).shape != (h, w):
+            # a pixel format whose raw frames are not plain grey: decode to colour after all
+            self._cap.release()
+            self._cap = cv2.VideoCapture(str(path))
+            self._first = self._cap.read()
 
     @property
     def size(self) -> tuple[int, int]:
@@ -118,11 +125,14 @@ class VideoFile:
         if self._ended:
             return None
         try:
-            ok, image = self._cap.read()
+            if self._first is not None:
+                (ok, image), self._first = self._first, None
+            else:
+                ok, image = self._cap.read()
         except cv2.error as exc:
             ok, image = False, None
             self.broken = f"frame {self.frames_read} cannot be decoded ({exc})"
-        if not ok or image is None or image.shape[1::-1] != self._size:
+        if not ok or image is None or np.asarray(image).shape[1::-1][-2:] != self._size:
             self._ended = True
             count = self.frame_count
             if self.broken is None and count is not None and self.frames_read < count - 1:

@@ -219,22 +219,22 @@ class Tracker:
         case = [i for i in ids if i in self._case]
         if not case:
             return Observation(index, t_s, False, ids=ids, led=led, corners=found)
-        plane = {i: self.calib.to_plane(found[i]) for i in case}
+        # every corner seen, mapped to the plane in one go (the small numpy calls add up)
+        seen = [i for i in ids if i in self._case or i in self._discs]
+        on_plane = self.calib.to_plane(np.concatenate([found[i] for i in seen])).reshape(-1, 4, 2)
+        plane = dict(zip(seen, on_plane, strict=True))
         while True:
-            x, y, th = rigid_fit(
-                np.concatenate([self._case[i] for i in case]),
-                np.concatenate([plane[i] for i in case]),
-            )
+            local = np.concatenate([self._case[i] for i in case])
+            x, y, th = rigid_fit(local, np.concatenate([plane[i] for i in case]))
             c, s = math.cos(th), math.sin(th)
-            rot = np.array([[c, -s], [s, c]])
-            err = {i: self.calib.to_pixels(self._case[i] @ rot.T + (x, y)) - found[i] for i in case}
-            worst = max(case, key=lambda i: float(np.abs(err[i]).max()))
-            if len(case) == 1 or float(np.abs(err[worst]).max()) <= OUTLIER_PX:
+            fitted = self.calib.to_pixels(local @ np.array([[c, s], [-s, c]]) + (x, y))
+            err = (fitted.reshape(-1, 4, 2) - np.stack([found[i] for i in case])).reshape(-1, 8)
+            miss = np.abs(err).max(axis=1)
+            worst = int(np.argmax(miss))
+            if len(case) == 1 or miss[worst] <= OUTLIER_PX:
                 break
-            case.remove(worst)
-        residual = float(
-            np.sqrt(np.mean(np.concatenate([(err[i] ** 2).sum(axis=1) for i in case])))
-        )
+            del case[worst]
+        residual = float(np.sqrt((err**2).sum() / (4 * len(case))))
         last = self._last
         if last is not None and last.found:
             th = last.theta_rad + _wrap(th - last.theta_rad)  # a heading that keeps turning
@@ -243,7 +243,7 @@ class Tracker:
             disc = self._discs.get(i)
             if disc is None:
                 continue
-            q = self.calib.to_plane(found[i])
+            q = plane[i]
             # the marker's own x axis on the plane: along its top and bottom edges
             v = (q[1] - q[0]) + (q[2] - q[3])
             angle = _wrap(math.atan2(float(v[1]), float(v[0])) - th)
