@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import click
 import numpy as np
@@ -30,7 +30,15 @@ from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_optio
 from eccbridge.errors import UsageError
 
 U8Array = npt.NDArray[np.uint8]
+F = TypeVar("F", bound=Callable[..., Any])
 SIM_PORT = "sim://?lockstep=1"
+
+
+def path_option(flag: str, dest: str, help: str, *, metavar: str | None = None,
+                required: bool = False) -> Callable[[F], F]:  # fmt: skip
+    """A file option (``--calib``, ``--csv``, ``--out``...) as a :class:`~pathlib.Path`."""
+    return click.option(flag, dest, type=click.Path(dir_okay=False, path_type=Path),
+                        required=required, default=None, metavar=metavar, help=help)  # fmt: skip
 
 
 class TrackGroup(click.Group):
@@ -162,44 +170,30 @@ def _frames_again(path: Path) -> Iterator[U8Array]:
     help="Track the markers in VIDEO: one CSV row per frame.",
 )
 @click.argument("video_path", metavar="VIDEO", type=click.Path(path_type=Path))
-@click.option(
+@path_option(
     "--calib",
     "calib_path",
-    type=click.Path(path_type=Path),
-    required=True,
+    "The camera's calibration (eccbridge track calibrate).",
     metavar="C.toml",
-    help="The camera's calibration (eccbridge track calibrate).",
+    required=True,
 )
-@click.option(
-    "--csv",
-    "csv_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="One row per frame (with --run: the run's rows and the camera's, merged).",
+@path_option(
+    "--csv", "csv_path", "One row per frame (with --run: the run's rows and the camera's, merged)."
 )
-@click.option(
+@path_option(
     "--run",
     "run_path",
-    type=click.Path(path_type=Path),
-    default=None,
+    "A run's CSV: put the track on its device time and merge.",
     metavar="RUN.csv",
-    help="A run's CSV: put the track on its device time and merge.",
 )
-@click.option(
+@path_option(
     "--sync",
     "sync_path",
-    type=click.Path(path_type=Path),
-    default=None,
+    "The sync LED's pattern (default: RUN.sync.csv if there).",
     metavar="SYNC.csv",
-    help="The sync LED's pattern (default: RUN.sync.csv if there).",
 )
-@click.option(
-    "--truth",
-    "truth_path",
-    type=click.Path(path_type=Path),
-    default=None,
-    metavar="TRUTH.csv",
-    help="A simulated video's truth: report the accuracy.",
+@path_option(
+    "--truth", "truth_path", "A simulated video's truth: report the accuracy.", metavar="TRUTH.csv"
 )
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 @rerun_options
@@ -368,13 +362,7 @@ def _pair(text: str, what: str) -> tuple[float, ...]:
     help="Calibrate the camera from SOURCE (a video or a picture) into --out C.toml.",
 )
 @click.argument("source", type=click.Path(path_type=Path))
-@click.option(
-    "--out",
-    "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="The calibration file to write (TOML).",
-)
+@path_option("--out", "out_path", "The calibration file to write (TOML).", required=True)
 @click.option(
     "--method",
     type=click.Choice(["rig", "marker", "charuco", "scale"]),
@@ -535,13 +523,7 @@ def calibrate_command(
     cls=OneLineCommand,
     help="Print the marker sheet the defaults expect (PDF or PNG, A4, print at 100 %).",
 )
-@click.option(
-    "--out",
-    "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="FILE.pdf or FILE.png.",
-)
+@path_option("--out", "out_path", "FILE.pdf or FILE.png.", required=True)
 @click.option("--dpi", type=click.IntRange(72, 1200), default=300, show_default=True)
 @one_line_errors
 def markers_command(out_path: Path, dpi: int) -> None:
@@ -568,13 +550,7 @@ def markers_command(out_path: Path, dpi: int) -> None:
     cls=OneLineCommand,
     help="Film the simulated rig with the simulated camera into --out VIDEO.avi.",
 )
-@click.option(
-    "--out",
-    "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="The video to write (.avi, Motion-JPEG).",
-)
+@path_option("--out", "out_path", "The video to write (.avi, Motion-JPEG).", required=True)
 @click.option(
     "--profile",
     "profile_spec",
@@ -603,19 +579,9 @@ def markers_command(out_path: Path, dpi: int) -> None:
     help="A simulated camera option (size, fps, noise, exposure_s, tilt_deg, k1, "
     "drop_rate, offset_s, drift_ppm...; docs/tracking.md).",
 )
-@click.option(
-    "--truth",
-    "truth_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write each frame's true pose (default VIDEO.truth.csv).",
-)
-@click.option(
-    "--run",
-    "run_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the run's telemetry CSV (and its sync LED pattern, RUN.sync.csv).",
+@path_option("--truth", "truth_path", "Write each frame's true pose (default VIDEO.truth.csv).")
+@path_option(
+    "--run", "run_path", "Write the run's telemetry CSV (and its sync LED pattern, RUN.sync.csv)."
 )
 @click.option(
     "--tail",

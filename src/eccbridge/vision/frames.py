@@ -18,7 +18,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -72,7 +72,29 @@ def _grey(image: object) -> U8Array:
     return np.asarray(cv2.cvtColor(a, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
 
 
-class VideoFile:
+class _Capture:
+    """What a file and a camera share: an OpenCV capture, its picture size and rate."""
+
+    _cap: Any
+    _size: tuple[int, int]
+    _fps: float
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)``."""
+        return self._size
+
+    @property
+    def fps(self) -> float:
+        """Frames per second, as the container or the driver states it."""
+        return self._fps
+
+    def close(self) -> None:
+        """Release the file or the camera."""
+        self._cap.release()
+
+
+class VideoFile(_Capture):
     """A video file as a frame source (see the module notes)."""
 
     def __init__(self, path: Path) -> None:
@@ -108,16 +130,6 @@ class VideoFile:
             self._cap = cv2.VideoCapture(str(path))
             self._first = self._cap.read()
 
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)``."""
-        return self._size
-
-    @property
-    def fps(self) -> float:
-        """Frames per second the container states."""
-        return self._fps
-
     def read(self, timeout_s: float | None = None) -> VideoFrame | None:
         """The next frame, or None at the end (then see :attr:`broken`)."""
         import cv2
@@ -151,10 +163,6 @@ class VideoFile:
         self.frames_read += 1
         return VideoFrame(index, t, _grey(image))
 
-    def close(self) -> None:
-        """Release the file."""
-        self._cap.release()
-
 
 def parse_camera(spec: str) -> int | str:
     """A camera index (``"0"``) or a device path / URL that ``cv2.VideoCapture`` opens."""
@@ -166,7 +174,7 @@ def parse_camera(spec: str) -> int | str:
     return text
 
 
-class CameraFrames:
+class CameraFrames(_Capture):
     """A live camera (V4L2 device by index or path, or any URL ``cv2.VideoCapture`` opens).
 
     Frames are stamped on the host's monotonic clock when they arrive (``t_s``), less the
@@ -211,16 +219,6 @@ class CameraFrames:
         self._index = 0
         self._t0 = time.monotonic()
 
-    @property
-    def size(self) -> tuple[int, int]:
-        """``(width, height)``."""
-        return self._size
-
-    @property
-    def fps(self) -> float:
-        """The rate the driver reports."""
-        return self._fps
-
     def read(self, timeout_s: float | None = None) -> VideoFrame | None:
         """The next frame as it arrives; None once the camera stops giving pictures."""
         if self._first is not None:
@@ -233,7 +231,3 @@ class CameraFrames:
         frame = VideoFrame(self._index, time.monotonic() - self._t0, image)
         self._index += 1
         return frame
-
-    def close(self) -> None:
-        """Release the camera."""
-        self._cap.release()
