@@ -182,3 +182,54 @@ def _check_recording(rrd: Path) -> None:
         "/telemetry/speed/w1",
     ):
         assert entities.get(e, 0) > 0, (e, sorted(entities))
+
+
+def test_a_tilted_distorting_camera_calibrated_by_board_and_rig(tmp_path: Path) -> None:
+    """6 degrees of tilt and a barrel lens: the lens from a ChArUco clip, the plane from the rig
+    at rest (a homography on lens-corrected corners), then a short drive tracked."""
+    cam = ("tilt_deg=6", "tilt_azimuth_deg=30", "k1=-0.12", "k2=0.02")
+    opts = [x for c in cam for x in ("--camera", c)]
+    board, lens = tmp_path / "board.avi", tmp_path / "lens.toml"
+    assert invoke("track", "simulate", "--out", str(board), "--board", *opts)[0] == 0
+    code, out, err = invoke(
+        "track",
+        "calibrate",
+        str(board),
+        "--out",
+        str(lens),
+        "--method",
+        "charuco",
+        "--board-origin",
+        "-0.14,0.10",
+    )
+    assert code == 0, err
+    still, calib = tmp_path / "still.avi", tmp_path / "c.toml"
+    assert invoke("track", "simulate", "--out", str(still), "--still", "0.3", *opts)[0] == 0
+    code, _, err = invoke(
+        "track",
+        "calibrate",
+        str(still),
+        "--out",
+        str(calib),
+        "--lens",
+        str(lens),
+        "--model",
+        "homography",
+    )
+    assert code == 0, err
+    video = tmp_path / "drive.avi"
+    code, _, err = invoke(
+        "track", "simulate", "--out", str(video), "--profile", "w0=duty:-1@2s", *opts
+    )
+    assert code == 0, err
+    code, out, err = invoke(
+        "track", str(video), "--calib", str(calib), "--truth", str(video.with_suffix(".truth.csv"))
+    )
+    assert code == 0, err
+    pos_rms, head_rms, _, _ = accuracy(out)
+    print(out)
+    assert pos_rms <= 0.5 and head_rms <= 0.5
+    code, out, err = invoke(
+        "track", str(video), "--calib", str(lens), "--truth", str(video.with_suffix(".truth.csv"))
+    )
+    assert code == 0 and accuracy(out)[0] < 3.0  # the board alone: a plane from one flat view

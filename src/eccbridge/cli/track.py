@@ -423,6 +423,13 @@ def _pair(text: str, what: str) -> tuple[float, ...]:
     help="charuco: where the flat board's top-left corner is in your frame, X,Y metres.",
 )
 @click.option(
+    "--plane-frame",
+    type=int,
+    default=-1,
+    show_default=True,
+    help="charuco: the frame with the board lying flat (negative: from the end).",
+)
+@click.option(
     "--plane-height",
     "plane_height_m",
     type=float,
@@ -436,6 +443,13 @@ def _pair(text: str, what: str) -> tuple[float, ...]:
     default=None,
     help="The sync LED's place in the picture: X,Y[,R] pixels, or auto (find it in "
     "SOURCE, a clip with the LED blinking).",
+)
+@path_option(
+    "--lens",
+    "lens_path",
+    "rig/marker: correct the lens with this calibration's intrinsics (one made from a "
+    "ChArUco clip); best with --model homography for a tilted camera.",
+    metavar="C.toml",
 )
 @click.option(
     "--frames",
@@ -459,8 +473,10 @@ def calibrate_command(
     board_marker_mm: float,
     board_dictionary: str,
     board_origin: str,
+    plane_frame: int,
     plane_height_m: float,
     led_text: str | None,
+    lens_path: Path | None,
     max_frames: int,
 ) -> None:
     """Read SOURCE, fit the chosen way, add the LED, save, summarise."""
@@ -469,13 +485,23 @@ def calibrate_command(
 
     frames, size = _read_source(source, max_frames)
     label = f"{source.name}"
+    lens: dict[str, Any] = {}
+    if lens_path is not None:
+        if method not in ("rig", "marker"):
+            raise UsageError("--lens goes with --method rig or marker")
+        other = cal.load(lens_path)
+        other.check_size(*size, what=str(source))
+        if other.camera_matrix is None:
+            raise UsageError(f"{lens_path} has no intrinsics (make it with --method charuco)")
+        lens = {"camera_matrix": other.camera_matrix, "distortion": other.distortion}
+        label += f", lens from {lens_path.name}"
     if method == "rig":
-        calib = cal.from_rig(frames, size, model=model, source=label)
+        calib = cal.from_rig(frames, size, model=model, source=label, **lens)
     elif method == "marker":
         if marker_id is None or marker_mm is None:
             raise UsageError("--method marker needs --marker ID and --marker-size MM")
         calib = cal.from_marker(
-            frames, size, marker_id, marker_mm / 1000, model=model, source=label
+            frames, size, marker_id, marker_mm / 1000, model=model, source=label, **lens
         )
     elif method == "charuco":
         cols, _, rows = board_text.lower().partition("x")
@@ -487,7 +513,13 @@ def calibrate_command(
             raise UsageError(f"--board must be like 7x5, got {board_text!r}") from None
         ox, oy = _pair(board_origin, "--board-origin")[:2]
         calib = cal.from_charuco(
-            frames, size, board, plane_height_m=plane_height_m, origin_m=(ox, oy), source=label
+            frames,
+            size,
+            board,
+            plane_frame=plane_frame,
+            plane_height_m=plane_height_m,
+            origin_m=(ox, oy),
+            source=label,
         )
     else:
         if scale_text is None:
@@ -623,8 +655,7 @@ def _film_board(out_path: Path, spec: Any) -> None:
     frames = board_views(spec)
     writer = open_writer(out_path, spec.size, spec.fps, spec.jpeg_quality)
     for image in frames:
-        for _ in range(3):  # a few frames per view, as a hand holds it
-            writer.write(image)
+        writer.write(image)
     writer.release()
     click.echo(
         f"video: {out_path} ({len(frames)} board views, the last one flat on the floor; "

@@ -431,6 +431,8 @@ def from_marker(
     layout: MarkerLayout | None = None,
     model: str = "similarity",
     source: str = "a loose marker",
+    camera_matrix: FloatArray | None = None,
+    distortion: FloatArray | None = None,
 ) -> Calibration:
     """From a loose marker ``marker_id`` of side ``side_m`` lying on the plane (frame at its
     centre, x along its top edge)."""
@@ -439,8 +441,9 @@ def from_marker(
     layout = layout or MarkerLayout()
     s = side_m / 2
     known = {marker_id: np.array([(-s, s), (s, s), (s, -s), (-s, -s)])}
-    pairs = _collect(frames, layout, known, None, None)
-    return _from_pairs(pairs, size, "marker", model, layout, f"{source} {marker_id}")
+    pairs = _collect(frames, layout, known, camera_matrix, distortion)
+    return _from_pairs(pairs, size, "marker", model, layout, f"{source}, marker {marker_id}",
+                       camera_matrix, distortion)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
