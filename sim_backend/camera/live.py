@@ -110,14 +110,16 @@ class LiveCamera:
         led: LedSource | None = None,
         lockstep: bool = True,
         start_index: int | None = None,
-        max_wait_s: float = 2.0,
+        max_wait_s: float = 10.0,
     ) -> None:
         self.spec = spec or CameraSpec()
         self.scene = scene or Scene()
         self.led: LedSource = led if led is not None else LedRecorder()
         self.lockstep = lockstep
         self.max_wait_s = max_wait_s
-        self._renderer: Renderer | None = None
+        self.renderer = Renderer(self.spec, self.scene)
+        """Built now, on the caller's thread: its textures and floor take a moment, which a
+        lockstep device must not spend waiting for the first frame."""
         self._history: collections.deque[BodyState] = collections.deque()
         self._next: int | None = start_index
         self._queue: collections.deque[_Job] = collections.deque()
@@ -143,13 +145,6 @@ class LiveCamera:
     def fps(self) -> float:
         """Frames per second on the camera's clock."""
         return self.spec.fps
-
-    @property
-    def renderer(self) -> Renderer:
-        """The renderer (built on first use: textures and the floor take a moment)."""
-        if self._renderer is None:
-            self._renderer = Renderer(self.spec, self.scene)
-        return self._renderer
 
     # ------------------------------------------------------------------ device side
 

@@ -152,7 +152,5 @@ def command(
             stop_recording(rig, recording)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
-    for line in summary_lines(result, csv, pose.label) + (
-        [pose.summary()] if pose.summary() else []
-    ):
+    for line in summary_lines(result, csv, pose.label) + pose.summary_lines():
         click.echo(line)

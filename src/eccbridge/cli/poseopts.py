@@ -106,10 +106,20 @@ class OpenedPose:
         while st.check() is None:  # not seen within first_pose_s: check() raises
             rig.sleep(0.05)
 
-    def watchdog(self, sample: Sample) -> None:
+    def summary_lines(self) -> list[str]:
+        """The source's own summary (frames, latency...) as lines; none for the ground truth."""
+        text = self.summary()
+        return [text] if text else []
+
+    def __post_init__(self) -> None:
+        def watchdog(sample: Sample) -> None:
+            if not self.is_truth:
+                self.source(sample)
+
+        self.watchdog = watchdog
         """A rig listener that raises when the source lost the body (``run``: the rig then
-        reports it at its next check and the wheels stop)."""
-        self.source(sample)
+        reports it at its next check and the wheels stop); one object, so that it can be
+        removed again."""
 
 
 class _DeviceTime:
