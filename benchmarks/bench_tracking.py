@@ -96,7 +96,9 @@ def measure_latency(
         try:
             rig.set_duty(-1.0, 0.0)
             rig.sleep(seconds)
-            source(None)
+            end = time.monotonic() + 10.0  # a busy machine: wait for enough frames to measure
+            while len(source.latencies_s) < 20 and time.monotonic() < end:
+                rig.sleep(0.1)
         finally:
             source.close()
     return source.latencies_s
@@ -163,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
             failed.append(name)
     print(f"{'frame to pose':<24} {'median':>10} {'95%':>10}")
     for name, lat in live.items():
+        if not lat:
+            print(f"{name:<24} no frame was tracked")
+            failed.append(name)
+            continue
         med = 1e3 * statistics.median(lat)
         p95 = 1e3 * sorted(lat)[int(0.95 * (len(lat) - 1))]
         print(f"{name:<24} {med:>8.2f}ms {p95:>8.2f}ms {'< 10 ms':>8} ({len(lat)} frames)")
