@@ -185,3 +185,46 @@ def test_live_camera_drops_frames_when_asked() -> None:
 def test_attach_refuses_a_port_without_a_simulated_body() -> None:
     with pytest.raises(UsageError, match="camera:sim films the simulated rig"):
         attach(object(), CameraSpec())
+
+
+class _PinDevice:
+    """A device core whose sync LED pin is lit from tick 100 to tick 150 (device time 0.1 s to
+    0.15 s); its body stands still."""
+
+    tick_s = 0.001
+
+    def __init__(self) -> None:
+        self.ticks = 0
+        self.sync_led = False
+        self.body = self
+
+    def truth(self) -> BodyState:
+        return BodyState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def feed(self, data: bytes) -> None:
+        pass
+
+    def step(self) -> None:
+        self.sync_led = 100 <= self.ticks < 150  # set at the tick's start, as the firmware does
+        self.ticks += 1
+
+    def drain(self) -> bytes:
+        return b""
+
+
+def test_the_camera_sees_the_devices_own_sync_pin() -> None:
+    """A device with a sync LED (docs/protocol.md 3.1): the camera films its pin, each edge at
+    the start of the tick in which it changed."""
+    spec = spec_from_query("size=80x60&fps=100&exposure_s=0.004&noise=0")
+    cam = LiveCamera(spec, lockstep=False, start_index=0)
+    tap = CameraTap(_PinDevice(), cam)
+    frames = []
+    for _ in range(300):
+        tap.step()
+        while (f := cam.read(0.0)) is not None:
+            frames.append(f)
+    assert isinstance(cam.led, LedRecorder) and cam.led.toggles_s == [0.1, 0.15]
+    lit = {f.index: f.led for f in frames}
+    # frame k is exposed 4 ms around k/100 s: frames 11..14 wholly lit, 10 and 15 half
+    assert lit[12] == 1.0 and lit[16] == 0.0 and lit[9] == 0.0
+    assert abs(lit[10] - 0.5) < 1e-9 and abs(lit[15] - 0.5) < 1e-9

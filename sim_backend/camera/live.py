@@ -149,9 +149,14 @@ class LiveCamera:
     # ------------------------------------------------------------------ device side
 
     def on_tick(
-        self, t_s: float, truth: Callable[[], TruthLike], led_on: bool | None = None
+        self,
+        t_s: float,
+        truth: Callable[[], TruthLike],
+        led_on: bool | None = None,
+        led_since_s: float | None = None,
     ) -> None:
-        """A tick ended at device time ``t_s``; ``truth()`` gives the body's true state then.
+        """A tick ended at device time ``t_s``; ``truth()`` gives the body's true state then,
+        ``led_on`` the sync LED's level since ``led_since_s`` (the tick's start).
 
         The truth is read only for ticks within a frame's exposure (it costs a little for
         every one of the device's thousand ticks a second).
@@ -159,7 +164,7 @@ class LiveCamera:
         if self._closed:
             return
         if led_on is not None and isinstance(self.led, LedRecorder):
-            self.led.record(t_s, led_on)
+            self.led.record(t_s if led_since_s is None else led_since_s, led_on)
         spec = self.spec
         if self._next is None:
             self._next = max(0, math.ceil((spec.camera_time(t_s) + spec.exposure_s / 2) * spec.fps))
@@ -255,19 +260,26 @@ class DeviceLike(Protocol):
     def drain(self) -> bytes: ...
 
 
+def device_sync_led(device: object) -> bool | None:
+    """The device's sync LED pin (``sync_led``, docs/protocol.md 3.1), None if it has none."""
+    level = getattr(device, "sync_led", None)
+    return None if level is None else bool(level)
+
+
 class CameraTap:
     """A device core that runs ``inner`` and shows the camera each tick's true state.
 
     Everything else (``body``, ``model_error``, ``encoder``...) is the inner device's, so code
     that looks behind a port sees the device as before. ``led_of(device)`` reads the device's
-    sync LED pin, when it has one (None: the camera follows its own schedule).
+    sync LED pin after a tick, its level since the tick's start (None: the device has no such
+    pin, and the camera follows the schedule it was given).
     """
 
     def __init__(
         self,
         inner: DeviceLike,
         camera: LiveCamera,
-        led_of: Callable[[Any], bool | None] | None = None,
+        led_of: Callable[[Any], bool | None] = device_sync_led,
     ) -> None:
         self.inner = inner
         self.camera = camera
@@ -285,11 +297,12 @@ class CameraTap:
     def step(self) -> None:
         """One tick of the inner device, then its state to the camera."""
         inner = self.inner
+        started = inner.ticks * inner.tick_s
         inner.step()
         body = getattr(inner, "body", None)
         if body is not None:
-            led = self.led_of(inner) if self.led_of is not None else None
-            self.camera.on_tick(inner.ticks * inner.tick_s, body.truth, led)
+            led = self.led_of(inner)
+            self.camera.on_tick(inner.ticks * inner.tick_s, body.truth, led, started)
 
     def drain(self) -> bytes:
         """The inner device's output."""
