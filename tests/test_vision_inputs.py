@@ -226,3 +226,52 @@ def test_without_opencv_one_line_names_the_extra(tmp_path: Path) -> None:
     assert out.returncode == 1, out.stderr
     assert out.stderr.count("\n") == 1 and "the 'vision' extra" in out.stderr
     assert "pip install 'eccbridge[vision]'" in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["track", "v.avi"], "Missing option '--calib'"),
+        (["track", "markers"], "Missing option '--out'"),
+        (["track", "markers", "--out", "sheet.svg"], "--out must end in .pdf or .png"),
+        (["track", "calibrate", "v.avi", "--out", "c.toml", "--method", "lens"], "'lens' is not"),
+        (["track", "simulate", "--out", "v.avi"], "exactly one of --profile, --still or --board"),
+        (["track", "simulate", "--out", "v.avi", "--still", "1", "--port", "socket://x:1"],
+         "--port must be an in-process sim:// URL"),
+        (["goto", "--port", "sim://?lockstep=1", "--target", "0.05", "--calib", "c.toml"],
+         "--calib goes with a camera"),
+    ],
+)  # fmt: skip
+def test_bad_track_options_are_one_line(args: list[str], needle: str, tmp_path: Path) -> None:
+    code, _, err = invoke(*[str(tmp_path / a) if a.endswith((".avi", ".toml", ".svg")) else a
+                            for a in args])  # fmt: skip
+    one_line(err, code, 2, needle)
+
+
+def test_marker_sheet_prints_every_marker_at_its_size(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    png, pdf = tmp_path / "m.png", tmp_path / "m.pdf"
+    assert invoke("track", "markers", "--out", str(png), "--dpi", "150")[0] == 0
+    code, out, err = invoke("track", "markers", "--out", str(pdf))
+    assert code == 0 and "DICT_4X4_50" in out, err
+    page = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
+    px_mm = 150 / 25.4
+    assert abs(page.shape[1] / px_mm - 210) < 1 and abs(page.shape[0] / px_mm - 297) < 1  # A4
+    assert b"pHYs" in png.read_bytes()[:100]  # the PNG says its resolution
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    det = cv2.aruco.ArucoDetector(d)
+    sides: dict[int, float] = {}
+    for image in (page, np.ascontiguousarray(page[:, ::-1])):  # the disc markers are mirrored
+        corners, ids, _ = det.detectMarkers(image)
+        for c, i in zip(corners, ids.ravel(), strict=True):
+            q = c.reshape(4, 2)
+            sides.setdefault(int(i), float(np.linalg.norm(q[1] - q[0])) / px_mm)
+    assert set(sides) == {0, 1, 2, 3, 10, 11}
+    for i, mm in sides.items():
+        assert abs(mm - (30 if i < 10 else 20)) < 0.5, (i, mm)
+    data = pdf.read_bytes()
+    assert data.startswith(b"%PDF-1.4") and data.rstrip().endswith(b"%%EOF")
+    xref = int(data.rsplit(b"startxref", 1)[1].split()[0])
+    assert data[xref : xref + 4] == b"xref"  # the cross-reference table is where it says

@@ -34,11 +34,20 @@ F = TypeVar("F", bound=Callable[..., Any])
 SIM_PORT = "sim://?lockstep=1"
 
 
-def path_option(flag: str, dest: str, help: str, *, metavar: str | None = None,
-                required: bool = False) -> Callable[[F], F]:  # fmt: skip
-    """A file option (``--calib``, ``--csv``, ``--out``...) as a :class:`~pathlib.Path`."""
-    return click.option(flag, dest, type=click.Path(dir_okay=False, path_type=Path),
-                        required=required, default=None, metavar=metavar, help=help)  # fmt: skip
+def path_option(
+    flag: str, dest: str, help: str, *, metavar: str | None = None, required: bool = False
+) -> Callable[[F], F]:
+    """A file option (``--calib``, ``--csv``, ``--out``...) as a :class:`~pathlib.Path`; None
+    when left out (no ``default=None``: click 8.3 takes it as a value that fills a required
+    option)."""
+    return click.option(
+        flag,
+        dest,
+        type=click.Path(dir_okay=False, path_type=Path),
+        required=required,
+        metavar=metavar,
+        help=help,
+    )
 
 
 class TrackGroup(click.Group):

@@ -29,9 +29,7 @@ offset only, good to a frame or two plus the time the body takes to start.
 
 from __future__ import annotations
 
-import bisect
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -376,23 +374,3 @@ def fit_onset(
         raise SyncError("sync: no motion to line up (the body or the wheels never move)")
     cam_onset, dev_onset = float(ft[moved[0]]), float(np.asarray(run_t)[turned[0]])
     return ClockFit(cam_onset - dev_onset, 1.0, "onset", 1)
-
-
-def schedule_from_levels(times_s: Sequence[float], lit: Sequence[bool]) -> LedPattern:
-    """A pattern from states sampled at known device times (e.g. the LED's state bit in
-    telemetry): a switch is placed half-way between the two samples around it."""
-    out = []
-    for k in range(1, len(lit)):
-        if lit[k] != lit[k - 1]:
-            out.append(0.5 * (times_s[k] + times_s[k - 1]))
-    return LedPattern(tuple(out), bool(lit[0]) if lit else False)
-
-
-def nearest(sorted_times: Sequence[float], t: float) -> int:
-    """Index of the time in ``sorted_times`` nearest ``t``."""
-    i = bisect.bisect_left(sorted_times, t)
-    if i == 0:
-        return 0
-    if i == len(sorted_times):
-        return len(sorted_times) - 1
-    return i if sorted_times[i] - t < t - sorted_times[i - 1] else i - 1
