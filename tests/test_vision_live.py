@@ -201,3 +201,22 @@ def test_a_udp_source_that_goes_silent_stops_the_run() -> None:
     sender.join(2)
     assert code == 9, err
     assert err.count("\n") == 1 and f"udp:127.0.0.1:{port}: the body was lost" in err
+
+
+def test_a_run_with_pose_columns_replays(tmp_path: Path) -> None:
+    path = tmp_path / "run.csv"
+    code, _, err = invoke(
+        "run",
+        "--port",
+        "sim://?lockstep=1",
+        "--profile",
+        "w0=duty:-1@0.5s",
+        "--pose",
+        "camera:sim?size=320x240",
+        "--csv",
+        str(path),
+        "--no-progress",
+    )
+    assert code == 0, err
+    code, out, err = invoke("replay", str(path), "--save", str(tmp_path / "r.rrd"))
+    assert code == 0 and "replayed" in out, err

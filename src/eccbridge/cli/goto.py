@@ -98,8 +98,8 @@ def command(
     """Check the inputs, open the rig, run goto, stop, summarise."""
     if not abs(target_m) < float("inf"):
         raise UsageError(f"--target must be a finite number, got {target_m}")
-    if not 0 < rate_hz <= 1000:
-        raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
+    if not 1 <= rate_hz <= 1000:  # slower, a tick would outlast the timeout and the settling
+        raise UsageError(f"--rate must be in [1, 1000] Hz, got {rate_hz:g}")
     settings = GotoSettings(
         tolerance_m=tolerance_m, timeout_s=timeout_s, drive_max=drive_max, drive_min=drive_min
     )

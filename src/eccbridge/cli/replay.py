@@ -29,7 +29,8 @@ BATCH_ROWS = 50_000
 
 
 def _kind(header: list[str], path: Path) -> str:
-    if tuple(header) in (BASE_COLUMNS, BASE_COLUMNS + TRUTH_COLUMNS):
+    own = tuple(h for h in header if not h.startswith("pose_"))  # run --pose adds pose_* columns
+    if own in (BASE_COLUMNS, BASE_COLUMNS + TRUTH_COLUMNS):
         return "run"
     if tuple(header) == SIMULATE_COLUMNS:
         return "simulate"

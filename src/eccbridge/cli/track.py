@@ -99,7 +99,12 @@ def _sync_file(path: Path) -> Any:
 
 
 def _fit_clock(
-    result: Any, calib: Any, run_cols: dict[str, list[str]], run_path: Path, sync_path: Path | None
+    result: Any,
+    calib: Any,
+    run_cols: dict[str, list[str]],
+    run_path: Path,
+    sync_path: Path | None,
+    counts_per_rev: int,
 ) -> Any:
     """The clock fit for ``--run``: the LED when there is one, else the wheels, else the onset."""
     from eccbridge.vision.offline import numeric
@@ -112,12 +117,11 @@ def _fit_clock(
     counts = np.column_stack(
         (numeric(run_cols, "enc0", run_path), numeric(run_cols, "enc1", run_path))
     )
-    cpr = 1920.0
     for wheel in (0, 1):
         phi = result.array(f"phi{wheel}_rad")
         if np.isfinite(phi).sum() >= 10:
             try:
-                return fit_wheel(t, phi, run_t, counts[:, wheel] * (2 * math.pi / cpr))
+                return fit_wheel(t, phi, run_t, counts[:, wheel] * (2 * math.pi / counts_per_rev))
             except SyncError:
                 continue
     xy = np.column_stack((result.array("x_m"), result.array("y_m")))
@@ -204,6 +208,10 @@ def _frames_again(path: Path) -> Iterator[U8Array]:
 @path_option(
     "--truth", "truth_path", "A simulated video's truth: report the accuracy.", metavar="TRUTH.csv"
 )
+@click.option(
+    "--counts-per-rev", type=click.IntRange(1, 1_000_000), default=1920, show_default=True,
+    help="Encoder counts per wheel revolution of the rig that wrote --run (its wheel sync).",
+)  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 @rerun_options
 @one_line_errors
@@ -214,6 +222,7 @@ def video_command(
     run_path: Path | None,
     sync_path: Path | None,
     truth_path: Path | None,
+    counts_per_rev: int,
     no_progress: bool,
     save_path: Path | None,
     viewer: bool,
@@ -252,7 +261,7 @@ def video_command(
     n = len(result.observations)
     clock = None
     if run_path is not None and result.found:
-        clock = _fit_clock(result, calib, run_cols, run_path, sync_path)
+        clock = _fit_clock(result, calib, run_cols, run_path, sync_path, counts_per_rev)
     if csv_path is not None:
         if clock is not None:
             write_merged_csv(csv_path, run_header, run_cols, result, clock)
