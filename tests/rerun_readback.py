@@ -93,3 +93,12 @@ def read_csv(path: Path) -> dict[str, npt.NDArray[np.float64]]:
         rows = list(csv.DictReader(f))
     assert rows, f"{path} is empty"
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0] if k != "mode"}
+
+
+def entity_rows(path: Path) -> dict[str, int]:
+    """Temporal rows per entity path (``/camera/image``...), whatever their components."""
+    rows: dict[str, int] = {}
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    return rows

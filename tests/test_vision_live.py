@@ -18,6 +18,8 @@ from click.testing import CliRunner
 
 pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
 
+from rerun_readback import entity_rows
+
 import sim_backend.camera.live as sim_live
 from eccbridge.cli import main
 from eccbridge.vision.udp import UdpPoseSource, parse_line
@@ -96,8 +98,6 @@ def test_marker_lost_stops_the_wheels_and_says_why(
 
 
 def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> None:
-    import rerun as rr
-
     path, rrd = tmp_path / "run.csv", tmp_path / "run.rrd"
     code, out, err = invoke(
         "run",
@@ -123,10 +123,7 @@ def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> 
     last = rows[-1]
     assert abs(float(last["pose_x_m"]) - float(last["x_m"])) < 0.003  # within a frame's motion
     assert float(last["x_m"]) > 0.02
-    rows_of: dict[str, int] = {}
-    for chunk in rr.chunk.RrdReader(rrd).stream():
-        if not chunk.is_static:
-            rows_of[chunk.entity_path] = rows_of.get(chunk.entity_path, 0) + chunk.num_rows
+    rows_of = entity_rows(rrd)
     for e in (
         "/camera/image",
         "/camera/image/markers",

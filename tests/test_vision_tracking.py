@@ -19,6 +19,8 @@ from click.testing import CliRunner
 
 pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
 
+from rerun_readback import entity_rows
+
 from eccbridge.cli import main
 
 PROFILES = Path(__file__).resolve().parents[1] / "examples" / "profiles"
@@ -165,12 +167,7 @@ def test_sync_recovers_a_camera_clock_off_and_drifting(tmp_path: Path) -> None:
 
 def _check_recording(rrd: Path) -> None:
     """Frames with their markers, the tracked pose beside the true one, and the run."""
-    import rerun as rr
-
-    entities: dict[str, int] = {}
-    for chunk in rr.chunk.RrdReader(rrd).stream():
-        if not chunk.is_static:
-            entities[chunk.entity_path] = entities.get(chunk.entity_path, 0) + chunk.num_rows
+    entities = entity_rows(rrd)
     for e in (
         "/camera/image",
         "/camera/image/markers",
