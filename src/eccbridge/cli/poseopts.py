@@ -19,14 +19,14 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from eccbridge.control.loop import Pose, PoseSource, truth_pose
 from eccbridge.errors import UsageError
-from eccbridge.rig import Rig, Sample
-from eccbridge.vision.live import StalePose
 from eccbridge.vision.sources import POSE_HELP, PoseSpec, parse_pose
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # imported where used: run and goto start as fast as before without --pose
+    from eccbridge.control.loop import Pose, PoseSource
     from eccbridge.recording.rerun_logger import RerunLogger
+    from eccbridge.rig import Rig, Sample
+    from eccbridge.vision.live import StalePose
 
 F = TypeVar("F", bound=Callable[..., Any])
 POSE_COLUMNS = ("pose_x_m", "pose_y_m", "pose_theta_rad")
@@ -61,7 +61,8 @@ class OpenedPose:
     """A running pose source, what it is called, and how it ends."""
 
     spec: PoseSpec
-    source: PoseSource
+    given: PoseSource | None = None
+    """The running source (None: the ground truth, looked up when asked for)."""
     summary: Callable[[], str] = lambda: ""
     latest: Callable[[], Pose | None] = lambda: None
     attach: Callable[[RerunLogger], None] | None = None
@@ -71,6 +72,15 @@ class OpenedPose:
         """Send the camera's frames to ``recording`` too (nothing for other sources)."""
         if recording is not None and self.attach is not None:
             self.attach(recording)
+
+    @property
+    def source(self) -> PoseSource:
+        """The control loop's :data:`~eccbridge.control.loop.PoseSource`."""
+        if self.given is not None:
+            return self.given
+        from eccbridge.control.loop import truth_pose
+
+        return truth_pose
 
     @property
     def label(self) -> str:
@@ -151,7 +161,7 @@ def open_pose(
     if spec.kind == "truth":
         if calib_path is not None:
             raise UsageError("--calib goes with a camera (--pose camera:N or camera:sim)")
-        yield OpenedPose(spec, truth_pose)
+        yield OpenedPose(spec)
         return
     if spec.kind == "udp":
         from eccbridge.vision.udp import UdpPoseSource
