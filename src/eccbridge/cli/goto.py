@@ -16,6 +16,7 @@ import click
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.output import Report, json_option
+from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.recordopts import (
     RecordingRequest,
     recording_options,
@@ -32,7 +33,7 @@ PROGRESS_EVERY_S = 0.5
 """Seconds of rig time between two progress lines."""
 
 
-def summary(result: GotoResult, csv: CsvWriter | None) -> Report:
+def summary(result: GotoResult, csv: CsvWriter | None, pose: str = "ground truth") -> Report:
     """The summary: one fact per line, or one JSON document (``--json``)."""
     r, loop = result, result.loop
     flipped = ", sense of rotation flipped after the first motion" if r.sign_flipped else ""
@@ -41,9 +42,10 @@ def summary(result: GotoResult, csv: CsvWriter | None) -> Report:
     out.add(
         "reached_m",
         r.reached_m,
-        f"reached: {r.reached_m:+.4f} m (from x = {r.start_x_m:+.4f} m, ground truth)",
+        f"reached: {r.reached_m:+.4f} m (from x = {r.start_x_m:+.4f} m, {pose})",
     )
     out.add("start_x_m", r.start_x_m)
+    out.add("pose", pose)
     out.add("error_m", r.error_m, f"error: {r.error_m * 1e3:+.1f} mm")
     out.add("time_s", r.time_s, f"time: {r.time_s:.2f} s, {r.approaches} approach(es){flipped}")
     out.add("approaches", r.approaches)
@@ -95,6 +97,7 @@ def summary(result: GotoResult, csv: CsvWriter | None) -> Report:
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write every telemetry row to this CSV file.")  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@pose_options
 @recording_options
 @baud_option
 @connect_options
@@ -109,6 +112,9 @@ def command(
     drive_min: float,
     csv_path: Path | None,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
@@ -117,15 +123,16 @@ def command(
     """Check the inputs, open the rig, run goto, stop, summarise."""
     if not abs(target_m) < float("inf"):
         raise UsageError(f"--target must be a finite number, got {target_m}")
-    if not 0 < rate_hz <= 1000:
-        raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
+    if not 1 <= rate_hz <= 1000:  # slower, a tick would outlast the timeout and the settling
+        raise UsageError(f"--rate must be in [1, 1000] Hz, got {rate_hz:g}")
     settings = GotoSettings(
         tolerance_m=tolerance_m, timeout_s=timeout_s, drive_max=drive_max, drive_min=drive_min
     )
     GotoController(target_m, settings)  # validates before the port is opened
     csv: CsvWriter | None = None
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-        require_pose_source(rig)
+        if pose_text == "truth":
+            require_pose_source(rig)
         assert rig.info is not None
         if csv_path is not None:
             csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
@@ -154,18 +161,24 @@ def command(
                     "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
                     f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
             recorders = start_recording(rig, recording, meta)
-            result = goto(
-                rig,
-                target_m,
-                settings,
-                rate_hz=rate_hz,
-                telemetry_hz=max(100, int(rate_hz)),
-                on_tick=progress,
-            )
+            logger = recorders.rerun if recorders is not None else None
+            with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=logger) as pose:
+                result = goto(
+                    rig,
+                    target_m,
+                    settings,
+                    rate_hz=rate_hz,
+                    telemetry_hz=max(100, int(rate_hz)),
+                    pose_source=pose.source,
+                    on_tick=progress,
+                )
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
             stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
             if csv is not None:
                 csv.close()
-    summary(result, csv).emit()
+    report = summary(result, csv, pose.label)
+    for line in pose.summary_lines():  # one at most: the source's frames, latency...
+        report.add("pose_summary", line, line)
+    report.emit()

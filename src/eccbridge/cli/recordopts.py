@@ -247,6 +247,12 @@ class OfflineRecording:
         if self.mcap is not None:
             self.mcap.write_model(cols)
 
+    def log_camera(self, cols: Columns) -> None:
+        """A batch of tracked frames to MCAP (``track``; its Rerun view is the camera's own,
+        :class:`~eccbridge.vision.rerun_view.CameraLogger` on :attr:`rerun`'s stream)."""
+        if self.mcap is not None:
+            self.mcap.write_camera(cols)
+
 
 def open_recording(
     request: RecordingRequest, meta: Mapping[str, str], *, counts_per_rev: int | None = None

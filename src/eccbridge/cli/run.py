@@ -24,6 +24,7 @@ from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.output import Report, json_option
+from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.recordopts import (
     RecordingRequest,
     recording_options,
@@ -150,6 +151,7 @@ class RunSummary:
               help="Telemetry rate asked for (the device may grant less).")  # fmt: skip
 @click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@pose_options
 @recording_options
 @baud_option
 @connect_options
@@ -162,6 +164,9 @@ def command(
     rate_hz: int,
     reconnect: bool,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
@@ -171,18 +176,23 @@ def command(
     profile = profiles.load(profile_spec)
     summary = RunSummary()
     ended: EccbridgeError | None = None
-    with open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig:
+    with (
+        open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig,
+        open_pose(rig, pose_text, calib_path, pose_lost_s) as pose,
+    ):
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
-            summary.csv = CsvWriter(csv_path, truth=truth)
+            summary.csv = CsvWriter(csv_path, truth=truth, **pose.csv_columns())
         recorders = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
                     "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
                     f"reconnect {reconnect}"}  # fmt: skip
             recorders = start_recording(rig, recording, meta)
+            pose.record_to(recorders.rerun if recorders is not None else None)
             rig.add_listener(summary)
+            rig.add_listener(pose.watchdog)
             rig.reset_encoders()  # the wheels hang still: angle 0 is the paper's phi = 0
             rig.set_telemetry(rate_hz, ground_truth=truth)
             progress: ProgressBar[int] = click.progressbar(
@@ -209,10 +219,13 @@ def command(
                     ended = exc  # the device ended the run: summary first, then the error
         finally:
             rig.remove_listener(summary)
+            rig.remove_listener(pose.watchdog)
             stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
             if summary.csv is not None:
                 summary.csv.close()
         report = summary.report(rig, profile, ended)
+        for line in pose.summary_lines():  # one at most: the source's frames, latency...
+            report.add("pose_summary", line, line)
         if recording.save is not None:
             save = recording.save
             report.add("recording", save, f"recording: {save} (open it with: rerun {save})")

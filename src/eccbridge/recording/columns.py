@@ -79,6 +79,18 @@ MODEL = (
 )
 """``eccbridge simulate``'s trajectory (the line model): its CSV's columns."""
 
+CAMERA = (
+    Column("t_s", np.float64, "s", "device time of the frame (video time without a clock fit)"),
+    Column("frame", np.int64, "", "frame index in the video"),
+    Column("x_m", np.float64, "m", "case centre x on the plane, as the camera saw it"),
+    Column("y_m", np.float64, "m", "case centre y on the plane, as the camera saw it"),
+    Column("theta_rad", np.float64, "rad", "case heading, counter-clockwise, as seen"),
+    Column("phi0_rad", np.float64, "rad", "wheel 0 optical angle from the downward vertical"),
+    Column("phi1_rad", np.float64, "rad", "wheel 1 optical angle"),
+    Column("reproj_px", np.float64, "px", "marker corners' reprojection error, median"),
+)
+"""``eccbridge track``'s poses (NaN in a frame where the case was not found)."""
+
 BASE_COLUMNS = tuple(c.name for c in TELEMETRY)
 TRUTH_COLUMNS = tuple(c.name for c in POSE)
 BY_NAME = {c.name: c for c in (*TELEMETRY, *POSE, *TRUTH_EXTRA)}

@@ -12,13 +12,15 @@ topic         schema                   one message per
 /truth        eccbridge.GroundTruth    sample with ground truth (pose, true angles, forces)
 /pose         foxglove.PoseInFrame     sample with a pose (Foxglove's 3D panel shows it)
 /model        eccbridge.LineModel      output sample of ``eccbridge simulate``
+/camera       eccbridge.CameraPose     frame of ``eccbridge track`` (found or not)
+/camera_pose  foxglove.PoseInFrame     frame of ``eccbridge track`` in which the case was found
 ============  =======================  ===================================================
 
 The recording's metadata (port, firmware, command, profile ...) is an MCAP metadata record named
 ``eccbridge``. Times: a live run's ``log_time`` is the host's clock when the sample arrived (so
 MCAP tools line the run up with other recordings of this computer), device time is the ``t_s``
-field; ``simulate`` and ``replay`` have no wall clock, so their ``log_time`` is device time
-(from the Unix epoch). Non-finite numbers are ``null`` (JSON has no NaN).
+field; ``simulate``, ``replay`` and ``track`` have no wall clock, so their ``log_time`` is device
+time (from the Unix epoch). Non-finite numbers are ``null`` (JSON has no NaN).
 
 A file is readable only once :meth:`McapFile.finish` wrote its summary and footer (a file cut
 short makes ``make_reader(...).iter_messages()`` fail, notes/mcap.md), so the CLI finishes it on
@@ -45,6 +47,7 @@ import numpy as np
 from eccbridge import __version__
 from eccbridge.errors import UsageError
 from eccbridge.recording.columns import (
+    CAMERA,
     MODEL,
     POSE,
     TELEMETRY,
@@ -87,7 +90,7 @@ def json_schema(title: str, columns: Sequence[Column], required: Iterable[str]) 
 _POSE_SCHEMA = json.dumps({
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "title": "foxglove.PoseInFrame",
-    "description": "The case's pose on the plane (ground truth), in Foxglove's schema",
+    "description": "The case's pose on the plane, in Foxglove's schema",
     "type": "object",
     "properties": {
         "timestamp": {"type": "object", "properties": {
@@ -111,6 +114,9 @@ CHANNELS: dict[str, tuple[str, bytes]] = {
     "/pose": ("foxglove.PoseInFrame", _POSE_SCHEMA),
     "/model": ("eccbridge.LineModel", json_schema(
         "eccbridge.LineModel", MODEL, (c.name for c in MODEL))),
+    "/camera": ("eccbridge.CameraPose", json_schema(
+        "eccbridge.CameraPose", CAMERA, ("t_s", "frame"))),
+    "/camera_pose": ("foxglove.PoseInFrame", _POSE_SCHEMA),
 }  # fmt: skip
 """topic -> (schema name, JSON schema)."""
 
@@ -199,7 +205,9 @@ class McapFile:
 
     def _times_ns(self, cols: Columns) -> list[int]:
         base = cols[WALL] if WALL in cols else cols["t_s"]
-        return [round(t * 1e9) for t in base.tolist()]
+        # MCAP's times are unsigned: a tracked frame from before the run's device time zero
+        # (its t_s field keeps the negative time) is logged at the epoch.
+        return [max(0, round(t * 1e9)) for t in base.tolist()]
 
     def write_run(self, cols: Columns) -> None:
         """A batch of telemetry in the CSV's column names (plus truth and ``wall_s``)."""
@@ -220,6 +228,15 @@ class McapFile:
         for t_ns, row in zip(times, _rows(cols, [c.name for c in MODEL]), strict=True):
             self._write("/model", t_ns, row)
             self._write("/pose", t_ns, _pose(row["x_m"] or 0.0, 0.0, 0.0, t_ns))
+
+    def write_camera(self, cols: Columns) -> None:
+        """A batch of tracked frames (:data:`~eccbridge.recording.columns.CAMERA`'s columns)."""
+        times = self._times_ns(cols)
+        for t_ns, row in zip(times, _rows(cols, [c.name for c in CAMERA]), strict=True):
+            self._write("/camera", t_ns, row)
+            x, y, theta = row["x_m"], row["y_m"], row["theta_rad"]
+            if x is not None and y is not None and theta is not None:
+                self._write("/camera_pose", t_ns, _pose(x, y, theta, t_ns))
 
     def finish(self) -> None:
         """Write the summary and footer and close the file (the file is readable after)."""
