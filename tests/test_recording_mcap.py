@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import sys
 import time
@@ -119,6 +120,45 @@ def test_replay_of_a_run_and_goto(tmp_path: Path) -> None:
     replayed = tmp_path / "gr.mcap"
     assert invoke("replay", str(csv_path), "--mcap", str(replayed))[0] == 0
     assert _check_against_csv(replayed, csv_path) > 10
+
+
+def test_track_writes_the_run_and_the_camera_poses(tmp_path: Path) -> None:
+    """``track --run --mcap --json``: the run's telemetry and one /camera message per frame on
+    the run's device time (the merged CSV's camera rows), a pose per frame the case was seen."""
+    pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
+    small = ["--camera", "size=320x240"]
+    still, calib = tmp_path / "still.avi", tmp_path / "c.toml"
+    assert invoke("track", "simulate", "--out", str(still), "--still", "0.3", *small)[0] == 0
+    assert invoke("track", "calibrate", str(still), "--out", str(calib))[0] == 0
+    video, run = tmp_path / "v.avi", tmp_path / "run.csv"
+    code, _, err = invoke(
+        "track", "simulate", "--out", str(video), "--profile", "w0=duty:-1@1s", "--run", str(run),
+        *small,
+    )  # fmt: skip
+    assert code == 0, err
+    merged, mcap = tmp_path / "m.csv", tmp_path / "t.mcap"
+    code, out, err = invoke(
+        "track", str(video), "--calib", str(calib), "--run", str(run), "--csv", str(merged),
+        "--mcap", str(mcap), "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    doc = json.loads(out)
+    assert doc["command"] == "track" and doc["mcap"] == str(mcap) and doc["csv"] == str(merged)
+    assert doc["sync"].startswith("sync (")
+    msgs, schemas, meta = read(mcap)
+    assert meta["command"] == "track" and meta["sync"] == doc["sync"]
+    assert len(msgs["/telemetry"]) == len(TelemetryTable.read_csv(run)) > 10
+    camera = msgs["/camera"]
+    assert len(camera) == doc["video"]["frames"] > 10
+    assert len(msgs["/camera_pose"]) == doc["tracked"]["frames"] > 0.9 * len(camera)
+    assert schemas["/camera"]["properties"]["x_m"]["description"].endswith("[m]")
+    with merged.open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["source"] == "camera"]
+    assert len(rows) == len(camera)
+    np.testing.assert_allclose([m["t_s"] for m in camera], [float(r["t_s"]) for r in rows],
+                               atol=1e-6)  # fmt: skip
+    seen = [(m["x_m"], r["cam_x_m"]) for m, r in zip(camera, rows, strict=True) if r["cam_x_m"]]
+    np.testing.assert_allclose([a for a, _ in seen], [float(b) for _, b in seen], atol=1e-6)
 
 
 def test_lost_port_leaves_a_finished_file(tmp_path: Path) -> None:
