@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import click
 import pytest
 from click.testing import CliRunner
 
@@ -110,11 +111,28 @@ def test_verbosity_levels() -> None:
 
 
 def test_every_command_takes_verbose_and_quiet() -> None:
-    for name in SUBCOMMANDS:
-        command = main.get_command(None, name)  # type: ignore[arg-type]
-        assert command is not None
+    """Every command, and every subcommand of a command with subcommands (``track``)."""
+    todo: list[tuple[str, click.Command | None]] = [
+        (name, main.get_command(None, name))  # type: ignore[arg-type]
+        for name in SUBCOMMANDS
+    ]
+    while todo:
+        name, command = todo.pop()
+        assert command is not None, name
         opts = {o for p in command.params for o in getattr(p, "opts", [])}
         assert {"-v", "--verbose", "-q", "--quiet"} <= opts, name
+        if isinstance(command, click.Group):
+            todo += [(f"{name} {n}", c) for n, c in command.commands.items()]
+
+
+def test_a_command_group_like_the_program() -> None:
+    """``track``: -v/-q before its subcommand, -h, and bare it shows its help (exit 0)."""
+    code, out, err = invoke("track", "-v", "markers", "-h")
+    assert code == 0 and out.startswith("Usage: eccbridge track markers"), err
+    code, out, err = invoke("-q", "track", "-q", "markers", "-q", "--bogus")
+    assert code == 2 and err.count("\n") == 1 and "no such option '--bogus'" in err.lower()
+    code, out, _ = invoke("track")
+    assert code == 0 and out.startswith("Usage: eccbridge track") and "calibrate" in out
 
 
 def test_shell_completion() -> None:

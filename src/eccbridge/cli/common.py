@@ -114,6 +114,9 @@ class OneLineParsing(click.Command):
     ) -> click.Context:
         try:
             return super().make_context(info_name, args, parent, **extra)
+        except click.exceptions.NoArgsIsHelpError as exc:  # a bare group: its help, asked for
+            click.echo(exc.ctx.get_help() if exc.ctx is not None else exc.format_message())
+            raise click.exceptions.Exit(0) from None
         except click.UsageError as exc:
             fail(usage_message(exc), UsageError.exit_code)
         except ValueError as exc:  # click.Path stats the name: a NUL byte raises here
@@ -133,3 +136,20 @@ class OneLineCommand(OneLineParsing):
         verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)
         logs.configure(group_verbosity(ctx) + verbosity)
         return one_line_errors(super().invoke)(ctx)
+
+
+class OneLineGroup(OneLineParsing, click.Group):
+    """A command with subcommands (``track``): one-line usage errors, and ``-v``/``-q`` that
+    add to the program's and are added to by the subcommand's."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("context_settings", {}).update(CONTEXT_SETTINGS)
+        super().__init__(*args, **kwargs)
+        self.params.extend(verbosity_options())
+
+    def invoke(self, ctx: click.Context) -> Any:
+        verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)
+        root = ctx.find_root().meta  # context meta is shared: the subcommand sees the sum
+        root[VERBOSITY_META] = group_verbosity(ctx) + verbosity
+        logs.configure(root[VERBOSITY_META])
+        return super().invoke(ctx)

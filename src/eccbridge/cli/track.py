@@ -16,6 +16,7 @@ calibration 2 (the frames before a break are still tracked and written), no mark
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -25,7 +26,7 @@ import click
 import numpy as np
 import numpy.typing as npt
 
-from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.common import OneLineCommand, OneLineGroup, one_line_errors
 from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.recordopts import (
     RecordingRequest,
@@ -56,12 +57,16 @@ def path_option(
     )
 
 
-class TrackGroup(click.Group):
-    """``track VIDEO ...`` runs the ``video`` subcommand; ``track NAME ...`` the others."""
+class TrackGroup(OneLineGroup):
+    """``track VIDEO ...`` runs the ``video`` subcommand; ``track NAME ...`` the others (after
+    any ``-v``/``-q`` of the group's)."""
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
-            args = ["video", *args]
+        i = 0
+        while i < len(args) and re.fullmatch(r"-(v+|q+)|--(verbose|quiet)", args[i]):
+            i += 1
+        if i < len(args) and args[i] not in self.commands and args[i] not in ("--help", "-h"):
+            args = [*args[:i], "video", *args[i:]]
         return super().parse_args(ctx, args)
 
 
