@@ -88,6 +88,12 @@ def test_a_command_table_and_the_port(tmp_path: Path) -> None:
         ("[run]\ntarget = 0.1\n", "[run] target: not an option of eccbridge run"),
         ("[run]\nrate = 'fast'\n", "[run] rate: 'fast' is not a valid integer"),
         ("baud = 0\n", "baud: 0 is not in the range"),
+        ("[track.bogus]\ndpi = 100\n", "[track.bogus] is not a command"),
+        ("[track]\ndpi = 50\n", "[track] dpi: 50 is not in the range"),
+        (
+            "[track.markers]\nrate = 5\n",
+            "[track.markers] rate: not an option of eccbridge track markers",
+        ),
     ],
 )
 def test_a_bad_file_is_one_line_exit_2(tmp_path: Path, text: str, needle: str) -> None:
@@ -97,6 +103,25 @@ def test_a_bad_file_is_one_line_exit_2(tmp_path: Path, text: str, needle: str) -
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith(f"eccbridge: error: config file {cfg}")
     assert needle in err
+
+
+def test_a_subcommands_table(tmp_path: Path) -> None:
+    """``[track.markers]`` for one subcommand; ``[track]`` for all of track's; deeper wins."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("dpi = 90\n[track]\ndpi = 100\n")
+    code, out, err = invoke(
+        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "a.png")
+    )
+    assert code == 0 and "A4 at 100 dpi" in out, err
+    cfg.write_text("[track]\ndpi = 100\n[track.markers]\ndpi = 80\n")
+    code, out, err = invoke(
+        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "b.png")
+    )
+    assert code == 0 and "A4 at 80 dpi" in out, err
+    code, out, err = invoke(
+        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "c.png"), "--dpi", "75"
+    )
+    assert code == 0 and "A4 at 75 dpi" in out, err
 
 
 def test_a_key_of_another_command_is_fine(tmp_path: Path) -> None:

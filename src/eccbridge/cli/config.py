@@ -14,6 +14,9 @@ The file (path: ``--config FILE`` on the group, else ``ECCBRIDGE_CONFIG``, else
     rate = 500
     no-progress = true
 
+    [track.video]             # a subcommand's table (``[track]``: for all of track's)
+    no-progress = true
+
 Keys are the options' long names without the dashes (``connect-timeout``; ``connect_timeout``
 works too), values TOML's types (a flag is ``true``/``false``, a repeatable option a list). A
 broken file is one :class:`UsageError` line naming the file and the key: a TOML syntax error, a
@@ -76,34 +79,65 @@ def option_keys(command: click.Command) -> dict[str, click.Option]:
     return keys
 
 
+CommandPath = tuple[str, ...]
+"""A command by its names from the group down: ``("run",)``, ``("track", "video")``."""
+
+
+def command_tree(commands: Mapping[str, click.Command]) -> dict[CommandPath, click.Command]:
+    """Every command and, under a command with subcommands (``track``), each of those."""
+    out: dict[CommandPath, click.Command] = {}
+    todo = [((name,), command) for name, command in commands.items()]
+    while todo:
+        path, command = todo.pop()
+        out[path] = command
+        if isinstance(command, click.Group):
+            todo += [((*path, n), c) for n, c in command.commands.items()]
+    return out
+
+
 def defaults_for(
     config: Mapping[str, Any], source: Path, name: str, commands: Mapping[str, click.Command]
 ) -> dict[str, Any]:
-    """The ``default_map`` of command ``name`` (parameter name -> value), the whole file checked.
+    """The ``default_map`` of command ``name`` (parameter name -> value; for a command with
+    subcommands also subcommand -> its map, as click nests them), the whole file checked.
 
-    ``commands`` are all the commands by name: a table must name one and hold only its options;
-    a top-level key must be an option of at least one (so that a key meant for another command
-    is no error, but a typo is); every value must suit its option.
+    ``commands`` are all the commands by name: a table must name one (``[track.video]`` a
+    subcommand) and hold its options; a key applies to every command at or below its table
+    that has the option (the top level: to every command), so a key meant for another command
+    is no error, but a typo is; a deeper table wins; every value must suit its option.
     """
-    keys = {cmd: option_keys(command) for cmd, command in commands.items()}
-    out: dict[str, Any] = {}
-    for raw, value in config.items():
-        if isinstance(value, dict):
-            if raw not in commands:
-                raise UsageError(f"config file {source}: [{raw}] is not a command")
-            for sub, sub_value in value.items():
-                param = _checked(source, f"[{raw}] {sub}", sub_value, keys[raw].get(_key(sub)),
-                                 commands[raw], f"eccbridge {raw}")  # fmt: skip
-                if raw == name:
-                    out[param] = sub_value
-            continue
-        owners = [cmd for cmd in commands if _key(raw) in keys[cmd]] or [name]
-        for cmd in owners:
-            param = _checked(source, raw, value, keys[cmd].get(_key(raw)), commands[cmd],
-                             "any command")  # fmt: skip
-            if cmd == name:
-                out.setdefault(param, value)  # the command's own table wins
-    return out
+    tree = command_tree(commands)
+    keys = {path: option_keys(command) for path, command in tree.items()}
+    found: dict[CommandPath, dict[str, tuple[int, Any]]] = {}
+
+    def walk(table: Mapping[str, Any], prefix: CommandPath) -> None:
+        where = f"[{'.'.join(prefix)}] " if prefix else ""
+        for raw, value in table.items():
+            if isinstance(value, dict):
+                if (*prefix, raw) not in tree:
+                    raise UsageError(f"config file {source}: [{'.'.join((*prefix, raw))}] is "
+                                     "not a command")  # fmt: skip
+                walk(value, (*prefix, raw))
+                continue
+            owners = [p for p in tree if p[: len(prefix)] == prefix and _key(raw) in keys[p]]
+            whose = f"eccbridge {' '.join(prefix)}" if prefix else "any command"
+            for path in owners or [prefix or (name,)]:
+                param = _checked(source, f"{where}{raw}", value, keys[path].get(_key(raw)),
+                                 tree[path], whose)  # fmt: skip
+                mine = found.setdefault(path, {})
+                if param not in mine or mine[param][0] <= len(prefix):
+                    mine[param] = (len(prefix), value)
+
+    walk(config, ())
+
+    def nested(path: CommandPath) -> dict[str, Any]:
+        out: dict[str, Any] = {param: value for param, (_, value) in found.get(path, {}).items()}
+        for sub in tree:
+            if len(sub) == len(path) + 1 and sub[: len(path)] == path and (m := nested(sub)):
+                out[sub[-1]] = m
+        return out
+
+    return nested((name,))
 
 
 def _checked(
