@@ -134,22 +134,12 @@ class OneLineCommand(OneLineParsing):
 
     def invoke(self, ctx: click.Context) -> Any:
         verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)
-        logs.configure(group_verbosity(ctx) + verbosity)
+        root = ctx.find_root().meta  # context meta is shared: a subcommand sees the sum
+        root[VERBOSITY_META] = group_verbosity(ctx) + verbosity
+        logs.configure(root[VERBOSITY_META])
         return one_line_errors(super().invoke)(ctx)
 
 
-class OneLineGroup(OneLineParsing, click.Group):
+class OneLineGroup(OneLineCommand, click.Group):
     """A command with subcommands (``track``): one-line usage errors, and ``-v``/``-q`` that
     add to the program's and are added to by the subcommand's."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("context_settings", {}).update(CONTEXT_SETTINGS)
-        super().__init__(*args, **kwargs)
-        self.params.extend(verbosity_options())
-
-    def invoke(self, ctx: click.Context) -> Any:
-        verbosity = ctx.params.pop("verbose", 0) - ctx.params.pop("quiet", 0)
-        root = ctx.find_root().meta  # context meta is shared: the subcommand sees the sum
-        root[VERBOSITY_META] = group_verbosity(ctx) + verbosity
-        logs.configure(root[VERBOSITY_META])
-        return super().invoke(ctx)

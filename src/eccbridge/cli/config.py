@@ -86,7 +86,7 @@ CommandPath = tuple[str, ...]
 def command_tree(commands: Mapping[str, click.Command]) -> dict[CommandPath, click.Command]:
     """Every command and, under a command with subcommands (``track``), each of those."""
     out: dict[CommandPath, click.Command] = {}
-    todo = [((name,), command) for name, command in commands.items()]
+    todo: list[tuple[CommandPath, click.Command]] = [((n,), c) for n, c in commands.items()]
     while todo:
         path, command = todo.pop()
         out[path] = command
