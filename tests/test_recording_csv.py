@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +30,7 @@ def test_all_zero_float_columns_load_as_floats(tmp_path: Path) -> None:
     df = pd.read_csv(path)
     assert tuple(df.columns) == BASE_COLUMNS + TRUTH_COLUMNS
     for name in df.columns:
-        kind = "f" if BY_NAME[name].dtype is np.float64 else "i"
+        kind = "f" if BY_NAME[name].dtype == "float64" else "i"
         assert df[name].dtype.kind == kind, (name, df[name].dtype)
 
 
@@ -50,9 +52,22 @@ def test_the_docs_list_every_column_with_its_unit() -> None:
     from eccbridge.recording.columns import MODEL, POSE, TELEMETRY, TRUTH_EXTRA
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "recording.md").read_text()
-    types = {np.float64: "float", np.int64: "integer", np.str_: "text"}
+    types = {"float64": "float", "int64": "integer", "str": "text"}
     for column in (*TELEMETRY, *POSE, *TRUTH_EXTRA, *MODEL):
         row = (
             f"| `{column.name}` | {column.unit or '-'} | {types[column.dtype]} | {column.meaning} |"
         )
         assert row in doc, row
+
+
+def test_run_and_goto_start_without_numpy() -> None:
+    """The CSV writer and the column tables need no numpy: importing it is a second or more of
+    a loaded machine's start-up, which a rig command with ``--csv`` does not pay (the hostile
+    pty tests give the host a few seconds to open a port that then goes away)."""
+    code = (
+        "import sys, eccbridge.cli.run, eccbridge.cli.goto, eccbridge.recording as r; "
+        "r.CsvWriter; assert 'numpy' not in sys.modules, 'numpy'; "
+        "r.TelemetryTable; assert 'numpy' in sys.modules"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr

@@ -11,9 +11,24 @@
 Every one names its quantities from :mod:`eccbridge.recording.columns`.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from eccbridge.recording.columns import BASE_COLUMNS, TRUTH_COLUMNS, samples_to_columns
 from eccbridge.recording.csv_writer import CsvWriter
-from eccbridge.recording.telemetry import TelemetryRecorder, TelemetryTable
+
+if TYPE_CHECKING:
+    from eccbridge.recording.telemetry import TelemetryRecorder, TelemetryTable
+
+
+def __getattr__(name: str) -> Any:
+    """The array classes, imported on first use: they load numpy, which the CSV writer (and so
+    ``eccbridge run --csv``) does without."""
+    if name in ("TelemetryRecorder", "TelemetryTable"):
+        from eccbridge.recording import telemetry
+
+        return getattr(telemetry, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "BASE_COLUMNS",

@@ -5,6 +5,8 @@ logger and the MCAP channels' JSON schemas all name, type and document a run's q
 :data:`TELEMETRY`, :data:`POSE` and :data:`TRUTH_EXTRA` (docs/recording.md prints the table), so
 a column means the same thing in each. :func:`samples_to_columns` turns rig samples into those
 columns, one numpy array per name, in one pass (the cheap way at a thousand samples a second).
+The tables themselves need no numpy (types are numpy's names), so ``run --csv`` does not load
+it: importing numpy takes a second or more of a loaded machine's start-up.
 """
 
 from __future__ import annotations
@@ -12,14 +14,21 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
+from typing import TYPE_CHECKING, Literal
 
 from eccbridge.rig.samples import Sample
 
-Columns = dict[str, npt.NDArray[np.generic]]
-"""Named columns of equal length."""
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    Columns = dict[str, npt.NDArray[np.generic]]
+    """Named columns of equal length."""
+else:
+    Columns = dict
+
+Kind = Literal["float64", "int64", "str"]
+"""A column's numpy type, by name (``np.dtype(kind)``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,67 +36,67 @@ class Column:
     """One recorded quantity: its name (unit suffix included), numpy type, unit and meaning."""
 
     name: str
-    dtype: type[np.generic]
+    dtype: Kind
     unit: str
     meaning: str
 
 
 TELEMETRY = (
-    Column("t_s", np.float64, "s", "device time since the first telemetry frame (unwrapped)"),
-    Column("seq", np.int64, "", "telemetry sequence number (gaps: lost frames)"),
-    Column("enc0", np.int64, "counts", "wheel 0 encoder (counts_per_rev a revolution)"),
-    Column("enc1", np.int64, "counts", "wheel 1 encoder"),
-    Column("w0_rad_s", np.float64, "rad/s", "wheel 0 measured speed"),
-    Column("w1_rad_s", np.float64, "rad/s", "wheel 1 measured speed"),
-    Column("sp0_rad_s", np.float64, "rad/s", "wheel 0 speed setpoint"),
-    Column("sp1_rad_s", np.float64, "rad/s", "wheel 1 speed setpoint"),
-    Column("duty0", np.float64, "1", "wheel 0 applied duty, -1 to 1"),
-    Column("duty1", np.float64, "1", "wheel 1 applied duty, -1 to 1"),
-    Column("flags", np.int64, "bits", "TELEMETRY.flags (docs/protocol.md)"),
-    Column("mode0", np.int64, "", "wheel 0 mode: 0 idle, 1 duty, 2 speed, 3 profile"),
-    Column("mode1", np.int64, "", "wheel 1 mode"),
+    Column("t_s", "float64", "s", "device time since the first telemetry frame (unwrapped)"),
+    Column("seq", "int64", "", "telemetry sequence number (gaps: lost frames)"),
+    Column("enc0", "int64", "counts", "wheel 0 encoder (counts_per_rev a revolution)"),
+    Column("enc1", "int64", "counts", "wheel 1 encoder"),
+    Column("w0_rad_s", "float64", "rad/s", "wheel 0 measured speed"),
+    Column("w1_rad_s", "float64", "rad/s", "wheel 1 measured speed"),
+    Column("sp0_rad_s", "float64", "rad/s", "wheel 0 speed setpoint"),
+    Column("sp1_rad_s", "float64", "rad/s", "wheel 1 speed setpoint"),
+    Column("duty0", "float64", "1", "wheel 0 applied duty, -1 to 1"),
+    Column("duty1", "float64", "1", "wheel 1 applied duty, -1 to 1"),
+    Column("flags", "int64", "bits", "TELEMETRY.flags (docs/protocol.md)"),
+    Column("mode0", "int64", "", "wheel 0 mode: 0 idle, 1 duty, 2 speed, 3 profile"),
+    Column("mode1", "int64", "", "wheel 1 mode"),
 )
 """Every telemetry sample: the CSV's first columns, in its order."""
 
 POSE = (
-    Column("x_m", np.float64, "m", "case centre x on the plane (ground truth)"),
-    Column("y_m", np.float64, "m", "case centre y on the plane (ground truth)"),
-    Column("theta_rad", np.float64, "rad", "case heading, counter-clockwise (ground truth)"),
+    Column("x_m", "float64", "m", "case centre x on the plane (ground truth)"),
+    Column("y_m", "float64", "m", "case centre y on the plane (ground truth)"),
+    Column("theta_rad", "float64", "rad", "case heading, counter-clockwise (ground truth)"),
 )
 """The ground truth's pose: in the CSV when the device has ground truth (NaN where lost)."""
 
 TRUTH_EXTRA = (
-    Column("phi0_rad", np.float64, "rad", "wheel 0 true angle from the downward vertical"),
-    Column("phi1_rad", np.float64, "rad", "wheel 1 true angle"),
-    Column("normal_n", np.float64, "N", "normal force of the plane on the feet"),
-    Column("friction_x_n", np.float64, "N", "friction force, x"),
-    Column("friction_y_n", np.float64, "N", "friction force, y"),
-    Column("contact", np.float64, "", "contact mode: 0 stick, 1 slip, 2 pivot"),
+    Column("phi0_rad", "float64", "rad", "wheel 0 true angle from the downward vertical"),
+    Column("phi1_rad", "float64", "rad", "wheel 1 true angle"),
+    Column("normal_n", "float64", "N", "normal force of the plane on the feet"),
+    Column("friction_x_n", "float64", "N", "friction force, x"),
+    Column("friction_y_n", "float64", "N", "friction force, y"),
+    Column("contact", "float64", "", "contact mode: 0 stick, 1 slip, 2 pivot"),
 )
 """Ground-truth fields a live sample carries beyond the pose (not in the CSV)."""
 
 MODEL = (
-    Column("t_s", np.float64, "s", "simulated time"),
-    Column("x_m", np.float64, "m", "case position"),
-    Column("v_m_s", np.float64, "m/s", "case velocity"),
-    Column("phi_rad", np.float64, "rad", "eccentric angle from the downward vertical"),
-    Column("omega_rad_s", np.float64, "rad/s", "eccentric angular speed"),
-    Column("N_n", np.float64, "N", "normal force"),
-    Column("F_n", np.float64, "N", "friction force"),
-    Column("M_n_m", np.float64, "N m", "motor torque"),
-    Column("mode", np.str_, "", "stick or slip"),
+    Column("t_s", "float64", "s", "simulated time"),
+    Column("x_m", "float64", "m", "case position"),
+    Column("v_m_s", "float64", "m/s", "case velocity"),
+    Column("phi_rad", "float64", "rad", "eccentric angle from the downward vertical"),
+    Column("omega_rad_s", "float64", "rad/s", "eccentric angular speed"),
+    Column("N_n", "float64", "N", "normal force"),
+    Column("F_n", "float64", "N", "friction force"),
+    Column("M_n_m", "float64", "N m", "motor torque"),
+    Column("mode", "str", "", "stick or slip"),
 )
 """``eccbridge simulate``'s trajectory (the line model): its CSV's columns."""
 
 CAMERA = (
-    Column("t_s", np.float64, "s", "device time of the frame (video time without a clock fit)"),
-    Column("frame", np.int64, "", "frame index in the video"),
-    Column("x_m", np.float64, "m", "case centre x on the plane, as the camera saw it"),
-    Column("y_m", np.float64, "m", "case centre y on the plane, as the camera saw it"),
-    Column("theta_rad", np.float64, "rad", "case heading, counter-clockwise, as seen"),
-    Column("phi0_rad", np.float64, "rad", "wheel 0 optical angle from the downward vertical"),
-    Column("phi1_rad", np.float64, "rad", "wheel 1 optical angle"),
-    Column("reproj_px", np.float64, "px", "marker corners' reprojection error, median"),
+    Column("t_s", "float64", "s", "device time of the frame (video time without a clock fit)"),
+    Column("frame", "int64", "", "frame index in the video"),
+    Column("x_m", "float64", "m", "case centre x on the plane, as the camera saw it"),
+    Column("y_m", "float64", "m", "case centre y on the plane, as the camera saw it"),
+    Column("theta_rad", "float64", "rad", "case heading, counter-clockwise, as seen"),
+    Column("phi0_rad", "float64", "rad", "wheel 0 optical angle from the downward vertical"),
+    Column("phi1_rad", "float64", "rad", "wheel 1 optical angle"),
+    Column("reproj_px", "float64", "px", "marker corners' reprojection error, median"),
 )
 """``eccbridge track``'s poses (NaN in a frame where the case was not found)."""
 
@@ -105,6 +114,8 @@ _Q15 = 32767.0
 def samples_to_columns(samples: Sequence[Sample], wall_s: Sequence[float] | None = None) -> Columns:
     """The samples as columns: :data:`TELEMETRY`, then :data:`POSE` and :data:`TRUTH_EXTRA` when
     any sample has ground truth (NaN in the rows without), then ``wall_s`` if given."""
+    import numpy as np
+
     n = len(samples)
     tel = [s.telemetry for s in samples]
     cols: Columns = {

@@ -42,8 +42,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-
 from eccbridge import __version__
 from eccbridge.errors import UsageError
 from eccbridge.recording.columns import (
@@ -65,9 +63,9 @@ _EXTRA_NOTE = "install it with: pip install 'eccbridge[mcap]'"
 
 
 def _json_type(column: Column) -> Any:
-    if issubclass(column.dtype, np.str_):
+    if column.dtype == "str":
         return {"type": "string"}
-    kind = "integer" if issubclass(column.dtype, np.integer) else "number"
+    kind = "integer" if column.dtype == "int64" else "number"
     return {"type": [kind, "null"]}
 
 

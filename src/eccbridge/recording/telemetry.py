@@ -41,9 +41,9 @@ if TYPE_CHECKING:  # pandas is optional: imported by to_dataframe only
     from eccbridge.rig import Rig
 
 
-def _dtype(name: str) -> type[np.generic]:
+def _dtype(name: str) -> str:
     column = BY_NAME.get(name)
-    return column.dtype if column is not None else np.float64
+    return column.dtype if column is not None else "float64"
 
 
 class TelemetryTable:
