@@ -14,18 +14,16 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from sketch_sources import LOGIC, ROOT, SKETCH
 from toolcheck import require_tool
 
-ROOT = Path(__file__).parents[1]
-SKETCH = ROOT / "firmware" / "arduino" / "eccbridge"
 UNIT = ROOT / "firmware" / "tests"
-LOGIC = ["control", "profile", "motion", "report", "device", "commands", "protocol"]
 FLAGS = ["-std=c++11", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-Wshadow"]
 
 
 def build(out: Path, defines: list[str]) -> Path:
     gxx = require_tool("g++")
-    sources = [SKETCH / f"{name}.cpp" for name in LOGIC]
+    sources = list(LOGIC)
     sources += [*sorted(UNIT.glob("test_*.cpp")), UNIT / "support.cpp"]
     cmd = [gxx, *FLAGS, *defines, f"-I{SKETCH}", f"-I{UNIT}", "-o", str(out)]
     cmd += [*(str(s) for s in sources), "-lm"]

@@ -96,7 +96,7 @@ def test_profile_data_points_are_six_pairs() -> None:
     with pytest.raises(ValueError):
         p.profile_data(0, 0, [(0.0, 0.0)] * 7)
     short = p.ProfileData(0, 0, 1, 0, ((0.0, 0.0),))  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="6 points"):
+    with pytest.raises(ValueError, match="exactly 6"):
         p.encode(short, 1)
 
 

@@ -16,14 +16,12 @@ from pathlib import Path
 
 import pytest
 from protocol_reference import PAYLOAD_SIZES, ref_decode_stream, ref_frame
+from sketch_sources import CODEC, SKETCH
 from toolcheck import require_tool
 
 from eccbridge import protocol as p
 
-ROOT = Path(__file__).parents[1]
-FIRMWARE = ROOT / "firmware" / "arduino" / "eccbridge"
 CPP = Path(__file__).parent / "cpp"
-CODEC = FIRMWARE / "protocol.cpp"
 VECTORS = json.loads((Path(__file__).parent / "vectors" / "protocol.json").read_text())
 WARNINGS = ["-Wall", "-Wextra", "-Werror"]
 FUZZ_INPUTS = 1_000_000
@@ -32,7 +30,7 @@ FUZZ_MAX_SECONDS = 60
 
 def build(out: Path, sources: list[Path], extra: list[str]) -> Path:
     gxx = require_tool("g++")
-    cmd = [gxx, "-std=c++11", *WARNINGS, *extra, f"-I{FIRMWARE}", f"-I{CPP}"]
+    cmd = [gxx, "-std=c++11", *WARNINGS, *extra, f"-I{SKETCH}", f"-I{CPP}"]
     cmd += [str(s) for s in sources] + ["-o", str(out)]
     result = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert result.returncode == 0, f"{' '.join(cmd)}\n{result.stderr}"
@@ -42,7 +40,7 @@ def build(out: Path, sources: list[Path], extra: list[str]) -> Path:
 @pytest.fixture(scope="module")
 def vectors_bin(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("cpp") / "test_vectors"
-    return build(out, [CPP / "test_vectors.cpp", CODEC], ["-O1"])
+    return build(out, [CPP / "test_vectors.cpp", *CODEC], ["-O1"])
 
 
 def run(cmd: list[str], timeout: float = 60) -> subprocess.CompletedProcess[str]:
@@ -173,7 +171,7 @@ def test_cpp_and_python_decode_the_same_stream(vectors_bin: Path, tmp_path: Path
 def test_cpp_fuzz_decoder_with_sanitizers(tmp_path: Path) -> None:
     exe = build(
         tmp_path / "fuzz_decoder",
-        [CPP / "fuzz_decoder.cpp", CODEC],
+        [CPP / "fuzz_decoder.cpp", *CODEC],
         ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"],
     )
     result = run(
@@ -192,40 +190,43 @@ def test_cpp_fuzz_decoder_with_sanitizers(tmp_path: Path) -> None:
     assert all(c > 1000 for c in causes), "every outcome must be exercised"
 
 
-@pytest.mark.parametrize("std", ["-std=c++98", "-std=c++11"])
-def test_codec_compiles_strictly_on_the_host(std: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize("std", ["-std=c++11", "-std=c++17"])
+@pytest.mark.parametrize("source", CODEC, ids=lambda path: path.name)
+def test_codec_compiles_strictly_on_the_host(std: str, source: Path, tmp_path: Path) -> None:
     gxx = require_tool("g++")
-    cmd = [
-        gxx,
-        std,
-        "-pedantic",
-        *WARNINGS,
-        "-Wconversion",
-        "-Wshadow",
-        "-c",
-        str(CODEC),
-        "-o",
-        str(tmp_path / "protocol.o"),
-    ]
-    result = run(cmd)
+    cmd = [gxx, std, "-pedantic", *WARNINGS, "-Wconversion", "-Wshadow", "-c", str(source)]
+    result = run([*cmd, "-o", str(tmp_path / "codec.o")])
     assert result.returncode == 0, result.stderr
 
 
 @pytest.mark.parametrize("mcu", ["atmega328p", "atmega2560"])
 def test_codec_compiles_with_avr_gcc(mcu: str, tmp_path: Path) -> None:
     avr_gxx = require_tool("avr-g++")
-    obj = tmp_path / "protocol.o"
-    cmd = [avr_gxx, f"-mmcu={mcu}", "-Os", *WARNINGS, "-c", str(CODEC), "-o", str(obj)]
-    result = run(cmd)
-    assert result.returncode == 0, result.stderr
-    # The codec keeps no state of its own: no initialised or zeroed RAM (all buffers are the
-    # caller's), so its SRAM cost on the Uno is the ProtoDecoder the firmware declares.
     avr_size = require_tool("avr-size")
-    sizes = run([avr_size, str(obj)]).stdout.splitlines()[1].split()
-    text, data, bss = (int(x) for x in sizes[:3])
-    print(f"{mcu}: protocol.o text {text} data {data} bss {bss}")
-    assert data == 0 and bss == 0
-    assert text < 8192
+    total = 0
+    for source in CODEC:
+        obj = tmp_path / f"{source.stem}.o"
+        cmd = [
+            avr_gxx,
+            f"-mmcu={mcu}",
+            "-std=gnu++11",
+            "-Os",
+            *WARNINGS,
+            "-c",
+            str(source),
+            "-o",
+            str(obj),
+        ]
+        result = run(cmd)
+        assert result.returncode == 0, result.stderr
+        # The codec keeps no state of its own: no initialised or zeroed RAM (all buffers are the
+        # caller's), so its SRAM cost on the Uno is the ProtoDecoder the firmware declares.
+        sizes = run([avr_size, str(obj)]).stdout.splitlines()[1].split()
+        text, data, bss = (int(x) for x in sizes[:3])
+        print(f"{mcu}: {obj.name} text {text} data {data} bss {bss}")
+        assert data == 0 and bss == 0
+        total += text
+    assert total < 8192
 
 
 def test_require_tool_skips_or_fails(monkeypatch: pytest.MonkeyPatch) -> None:

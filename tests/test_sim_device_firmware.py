@@ -17,17 +17,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from sketch_sources import LOGIC, SKETCH
 from toolcheck import require_tool
 
 from eccbridge import protocol as p
 from sim_backend.device import firmware as fw
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.firmware import control
 from sim_backend.faults import FaultConfig
 from sim_backend.transports.link import SimLink
 
-ROOT = Path(__file__).parents[1]
-SKETCH = ROOT / "firmware" / "arduino" / "eccbridge"
-LOGIC = ["control", "profile", "motion", "report", "device", "commands", "protocol"]
 HARNESS = Path(__file__).parent / "cpp_sim" / "device_replay.cpp"
 
 
@@ -36,7 +35,7 @@ def replay_bin(tmp_path_factory: pytest.TempPathFactory) -> Path:
     gxx = require_tool("g++")
     out = tmp_path_factory.mktemp("replay") / "device_replay"
     cmd = [gxx, "-std=c++11", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{SKETCH}", str(HARNESS)]
-    cmd += [str(SKETCH / f"{name}.cpp") for name in LOGIC] + ["-o", str(out), "-lm"]
+    cmd += [str(source) for source in LOGIC] + ["-o", str(out), "-lm"]
     result = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert result.returncode == 0, f"{' '.join(cmd)}\n{result.stderr}"
     return out
@@ -251,7 +250,7 @@ def test_stalled_receive_ring_matches_the_firmware(replay_bin: Path) -> None:
 
 def test_the_replay_catches_a_wrong_port(replay_bin: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A one-ulp change in the port's speed scale must show up: the comparison can fail."""
-    monkeypatch.setattr(fw, "SPEED_SCALE", math.nextafter(fw.SPEED_SCALE, 1.0))
+    monkeypatch.setattr(control, "SPEED_SCALE", math.nextafter(control.SPEED_SCALE, 1.0))
     s = Session()
     s.raw(b"\0")
     s.send(p.SetTelemetry(100, 0))

@@ -26,19 +26,23 @@ Result fail(uint8_t error, int32_t detail) {
     return r;
 }
 
-bool mask_ok(uint8_t mask) { return mask != 0 && (mask & (uint8_t)~(WHEEL_MASK_0 | WHEEL_MASK_1)) == 0; }
+bool mask_ok(uint8_t mask) { return mask != 0 && (mask & (uint8_t)~MASK_BOTH) == 0; }
 bool selected(uint8_t mask, uint8_t i) { return (mask >> i) & 1u; }
 
 bool in_range(float v, float limit) { return eccb_finite(v) && v <= limit && v >= -limit; }
 
-// SET_DUTY and SET_SPEED share their payload layout (docs/protocol.md 4: u8 mask at 0, f32 at 1
-// and 5; PL_SET_DUTY == PL_SET_SPEED): one handler reads both, saving the AVR's flash a second
+// SET_DUTY and SET_SPEED share their payload layout (u8 mask, then one f32 per wheel; checked
+// below against the generated offsets): one handler reads both, saving the AVR's flash a second
 // copy of the same code. The decoder has checked the length.
+static_assert(PL_SET_DUTY == PL_SET_SPEED && OFF_SET_DUTY_MASK == OFF_SET_SPEED_MASK &&
+                  OFF_SET_DUTY_DUTY0 == OFF_SET_SPEED_SPEED0_RAD_S &&
+                  OFF_SET_DUTY_DUTY1 == OFF_SET_SPEED_SPEED1_RAD_S,
+              "SET_DUTY and SET_SPEED must share their layout");
 Result set_duty_or_speed(Device* d, const ProtoFrame& f, uint32_t now, bool speed) {
     MsgSetDuty m;  // for SET_SPEED: duty0/1 hold speed0/1_rad_s
-    m.mask = f.payload[0];
-    m.duty0 = proto_get_f32(f.payload + 1);
-    m.duty1 = proto_get_f32(f.payload + 5);
+    m.mask = f.payload[OFF_SET_DUTY_MASK];
+    m.duty0 = proto_get_f32(f.payload + OFF_SET_DUTY_DUTY0);
+    m.duty1 = proto_get_f32(f.payload + OFF_SET_DUTY_DUTY1);
     if (!mask_ok(m.mask)) {
         return fail(E_BAD_WHEEL, 0);
     }
@@ -64,16 +68,19 @@ Result set_duty_or_speed(Device* d, const ProtoFrame& f, uint32_t now, bool spee
     return ok(0);
 }
 
+// SET_PID's gains are four consecutive f32 (fields 1-4), read in a loop rather than through
+// decode_set_pid, which would spell out four copies of the same code.
+static_assert(OFF_SET_PID_KI == OFF_SET_PID_KP + 4 && OFF_SET_PID_KD == OFF_SET_PID_KP + 8 &&
+                  OFF_SET_PID_KFF == OFF_SET_PID_KP + 12 && PL_SET_PID == OFF_SET_PID_KP + 16,
+              "SET_PID: the gains must be four consecutive f32");
 Result set_pid(Device* d, const ProtoFrame& f) {
-    // Payload: u8 mask, then f32 kp, ki, kd, kff at 1, 5, 9, 13 (fields 1-4), read in a loop
-    // rather than through decode_set_pid, which would spell out four copies of the same code.
-    const uint8_t mask = f.payload[0];
+    const uint8_t mask = f.payload[OFF_SET_PID_MASK];
     if (!mask_ok(mask)) {
         return fail(E_BAD_WHEEL, 0);
     }
     float g[4];
     for (uint8_t k = 0; k < 4; ++k) {
-        g[k] = proto_get_f32(f.payload + 1 + 4 * k);
+        g[k] = proto_get_f32(f.payload + OFF_SET_PID_KP + 4 * k);
         if (!eccb_finite(g[k]) || g[k] < 0.0f) {
             return fail(E_OUT_OF_RANGE, 1 + k);
         }
@@ -128,7 +135,7 @@ Result set_watchdog(Device* d, const ProtoFrame& f) {
     if (!decode_set_watchdog(f, &m)) {
         return fail(E_BAD_LENGTH, 0);  // not reached: the decoder checked the length
     }
-    if (m.timeout_ms < 50 || m.timeout_ms > 10000) {
+    if (m.timeout_ms < WATCHDOG_MIN_MS || m.timeout_ms > WATCHDOG_MAX_MS) {
         return fail(E_OUT_OF_RANGE, 0);
     }
     d->host_wd.set_timeout(m.timeout_ms);

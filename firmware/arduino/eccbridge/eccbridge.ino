@@ -10,7 +10,8 @@
 //   safety.h     host watchdog, e-stop latch   (plain C++, host-tested)
 //   motion       wheel modes and the control tick; device: state, tick, telemetry
 //   commands     received frames: dedup, validation, dispatch; report: outgoing frames
-//   protocol     the frame codec (shared with the host's tests)
+//   protocol     the frame codec (shared with the host's tests); protocol_defs.h, protocol_messages
+//                and config_defaults.h are generated from the protocol's table (docs/firmware.md)
 // No heap, no Arduino String, no Serial: fixed buffers only.
 #include "board.h"
 #include "commands.h"

@@ -10,6 +10,7 @@
 
 #include <stdint.h>
 
+#include "config.h"
 #include "protocol.h"
 
 // Where frames go, bound at link time: serial.cpp on the AVR (the UART transmit ring), a capture
@@ -20,7 +21,7 @@ void serial_write(const uint8_t* data, uint8_t n);  // queue n bytes, waiting fo
 // Frames held back until the transmit buffer has room (written by the control tick and by
 // commands, drained by the main loop).
 struct EventQueue {
-    enum { CAP = 4 };
+    enum { CAP = ECCB_EVENT_QUEUE };
     MsgEvent ev[CAP];
     uint8_t head;
     uint8_t count;
@@ -53,8 +54,5 @@ struct Reporter {
    private:
     void send(const uint8_t* frame, size_t n);
 };
-
-// Room kept free in the transmit buffer for an answer when telemetry is queued.
-static const uint8_t ECCB_TX_RESERVE = 16;
 
 #endif  // ECCB_REPORT_H

@@ -5,16 +5,17 @@
 #include <avr/io.h>
 #include <string.h>
 
+#include "config.h"
 #include "cpu_map.h"
 #include "motors.h"
 #include "protocol.h"
 
 namespace {
 
-const uint8_t RX_SIZE = 64;  // power of two, dividing 256
-// 96 slots, one kept empty: 95 bytes, room for a TELEMETRY frame (56) and a few answers. Not a
-// power of two to spare the Uno's RAM, so its indices wrap explicitly.
-const uint8_t TX_SIZE = 96;
+const uint8_t RX_SIZE = ECCB_RX_RING;  // power of two, dividing 256 (config.h checks)
+// ECCB_TX_RING slots, one kept empty: 95 bytes by default, room for a TELEMETRY frame (56) and a
+// few answers. Not a power of two to spare the Uno's RAM, so its indices wrap explicitly.
+const uint8_t TX_SIZE = ECCB_TX_RING;
 const uint8_t SHADOW = PROTO_MIN_RAW + 1;  // an ESTOP frame is 7 COBS bytes
 
 // Receive: free-running 8-bit indices, fill = head - tail (mod 256), slot = index & (SIZE - 1).

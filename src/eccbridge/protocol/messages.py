@@ -37,9 +37,61 @@ F32 = Annotated[float, "f32"]
 Point = tuple[float, float]
 Points = tuple[Point, Point, Point, Point, Point, Point]
 PROFILE_DATA_POINTS = 6
-POINTS_FTYPE = "(x:f32,y:f32)[6]"
+
+
+@dataclass(frozen=True)
+class Record:
+    """A fixed group of scalar fields repeated in an :class:`Array` (C: a struct ``cname``)."""
+
+    cname: str
+    fields: tuple[tuple[str, str], ...]
+
+    @property
+    def spelling(self) -> str:
+        """Schema spelling of one element, e.g. ``(x:f32,y:f32)``."""
+        return "(" + ",".join(f"{name}:{ftype}" for name, ftype in self.fields) + ")"
+
+    @property
+    def size(self) -> int:
+        """Bytes of one element."""
+        return sum(SCALAR_SIZES[ftype] for _, ftype in self.fields)
+
+
+@dataclass(frozen=True)
+class Array:
+    """A payload field of ``n`` elements: a scalar type or a :class:`Record` (spec §3 spelling).
+
+    In Python an array of ``u8`` is ``bytes`` (zero-padded to ``n`` on the wire), an array of
+    records a tuple of ``n`` tuples.
+    """
+
+    element: str | Record
+    n: int
+
+    @property
+    def spelling(self) -> str:
+        """Schema spelling, e.g. ``u8[12]`` or ``(x:f32,y:f32)[6]``."""
+        element = self.element if isinstance(self.element, str) else self.element.spelling
+        return f"{element}[{self.n}]"
+
+    @property
+    def element_size(self) -> int:
+        """Bytes of one element."""
+        return SCALAR_SIZES[self.element] if isinstance(self.element, str) else self.element.size
+
+    @property
+    def size(self) -> int:
+        """Bytes of the whole array."""
+        return self.n * self.element_size
+
+
+POINT = Record("ProtoPoint", (("x", "f32"), ("y", "f32")))
+"""One profile point (x, y) of ``PROFILE_DATA``."""
+POINTS = Array(POINT, PROFILE_DATA_POINTS)
+POINTS_FTYPE = POINTS.spelling
 """Schema spelling of ``PROFILE_DATA.points`` (spec §3)."""
 
+SCALAR_SIZES: dict[str, int] = {"u8": 1, "i8": 1, "u16": 2, "i16": 2, "u32": 4, "i32": 4, "f32": 4}
 STRUCT_CODES: dict[str, str] = {
     "u8": "B",
     "i8": "b",
@@ -262,7 +314,7 @@ class ProfileData(NamedTuple):
     first_index: U8
     count: U8  # type: ignore[assignment]  # the spec's name; shadows tuple.count on purpose
     reserved: U8
-    points: Annotated[Points, POINTS_FTYPE]
+    points: Annotated[Points, POINTS]
 
 
 class ProfileStart(NamedTuple):
@@ -398,19 +450,39 @@ Message = (
 
 
 @dataclass(frozen=True)
+class FieldLayout:
+    """One payload field: its name, wire type (a scalar name or an :class:`Array`), offset."""
+
+    name: str
+    wtype: str | Array
+    offset: int
+
+    @property
+    def size(self) -> int:
+        """Bytes of the field on the wire."""
+        return self.wtype.size if isinstance(self.wtype, Array) else SCALAR_SIZES[self.wtype]
+
+    @property
+    def spelling(self) -> str:
+        """The field's type as the schema text writes it (spec §3)."""
+        return self.wtype.spelling if isinstance(self.wtype, Array) else self.wtype
+
+
+@dataclass(frozen=True)
 class MessageSpec:
     """Wire layout of one message type, derived from its class.
 
     The payload is one flat ``struct`` record; ``flatten`` and ``build`` convert between a message
     and that record's value tuple (they differ from ``tuple(msg)`` and ``cls._make`` only for
-    ``PROFILE_DATA``, whose points are nested). ``build`` skips ``_make``'s length check, which
-    the fixed-size ``struct`` record makes redundant, because it runs once per received frame.
+    messages with an array of records, whose elements are nested). ``build`` skips ``_make``'s
+    length check, which the fixed-size ``struct`` record makes redundant, because it runs once per
+    received frame.
     """
 
     type: MsgType
     cls: builtins.type[Any]
-    fields: tuple[tuple[str, str], ...]
-    """(name, spec type) in payload order; ``points`` has type :data:`POINTS_FTYPE`."""
+    layout: tuple[FieldLayout, ...]
+    """Every field in payload order, with its offset: what the C++ header is generated from."""
     struct: struct.Struct
     flatten: Callable[[Any], tuple[Any, ...]]
     build: Callable[[tuple[Any, ...]], Any]
@@ -419,6 +491,11 @@ class MessageSpec:
     def name(self) -> str:
         """The spec's name of the type, e.g. ``SET_DUTY``."""
         return self.type.name
+
+    @property
+    def fields(self) -> tuple[tuple[str, str], ...]:
+        """(name, schema spelling of the type) in payload order, e.g. ``("mask", "u8")``."""
+        return tuple((f.name, f.spelling) for f in self.layout)
 
     @property
     def size(self) -> int:
@@ -434,38 +511,76 @@ class MessageSpec:
         return self.build(self.struct.unpack_from(buf, offset))
 
 
+def _struct_code(wtype: str | Array) -> str:
+    if not isinstance(wtype, Array):
+        return STRUCT_CODES[wtype]
+    if wtype.element == "u8":
+        return f"{wtype.n}s"  # bytes
+    if isinstance(wtype.element, str):
+        return STRUCT_CODES[wtype.element] * wtype.n
+    return "".join(STRUCT_CODES[ftype] for _, ftype in wtype.element.fields) * wtype.n
+
+
 def _make_spec(msg_type: MsgType, cls: type[Any]) -> MessageSpec:
     hints = get_type_hints(cls, include_extras=True)
-    fields = tuple((name, str(hints[name].__metadata__[0])) for name in cls._fields)
-    if msg_type is MsgType.PROFILE_DATA:
-        return _profile_data_spec(cls, fields)
-    st = struct.Struct("<" + "".join(STRUCT_CODES[ftype] for _, ftype in fields))
-    build: Callable[[tuple[Any, ...]], Any] = functools.partial(tuple.__new__, cls)
-    return MessageSpec(msg_type, cls, fields, st, tuple, build)
+    layout = []
+    offset = 0
+    for name in cls._fields:
+        wtype = hints[name].__metadata__[0]
+        layout.append(FieldLayout(name, wtype, offset))
+        offset += layout[-1].size
+    st = struct.Struct("<" + "".join(_struct_code(f.wtype) for f in layout))
+    assert st.size == offset, f"{cls.__name__}: struct size {st.size} != {offset}"
+    nested = [(i, f.wtype) for i, f in enumerate(layout) if isinstance(f.wtype, Array)]
+    nested = [(i, a) for i, a in nested if a.element != "u8"]
+    if not nested:
+        build: Callable[[tuple[Any, ...]], Any] = functools.partial(tuple.__new__, cls)
+        return MessageSpec(msg_type, cls, tuple(layout), st, tuple, build)
+    flatten, build = _array_codec(msg_type.name, cls, tuple(layout))
+    return MessageSpec(msg_type, cls, tuple(layout), st, flatten, build)
 
 
-def _profile_data_spec(cls: type[Any], fields: tuple[tuple[str, str], ...]) -> MessageSpec:
-    st = struct.Struct("<BBBB" + "f" * (2 * PROFILE_DATA_POINTS))
+def _array_codec(
+    name: str, cls: type[Any], layout: tuple[FieldLayout, ...]
+) -> tuple[Callable[[Any], tuple[Any, ...]], Callable[[tuple[Any, ...]], Any]]:
+    """``flatten`` and ``build`` for a message with arrays (other than ``u8`` arrays)."""
+    widths: list[tuple[int, Array | None]] = []  # per field: (flat values, array or None)
+    for f in layout:
+        if isinstance(f.wtype, Array) and f.wtype.element != "u8":
+            per = 1 if isinstance(f.wtype.element, str) else len(f.wtype.element.fields)
+            widths.append((per * f.wtype.n, f.wtype))
+        else:
+            widths.append((1, None))
 
     def flatten(msg: Any) -> tuple[Any, ...]:
-        points = msg.points
-        if len(points) != PROFILE_DATA_POINTS:
-            raise ValueError(f"PROFILE_DATA needs exactly 6 points, got {len(points)}")
-        flat = (c for point in points for c in point)
-        return (msg.wheel, msg.first_index, msg.count, msg.reserved, *flat)
+        flat: list[Any] = []
+        for value, (_, array), f in zip(msg, widths, layout, strict=True):
+            if array is None:
+                flat.append(value)
+                continue
+            if len(value) != array.n:
+                raise ValueError(f"{name}.{f.name} needs exactly {array.n}, got {len(value)}")
+            if isinstance(array.element, str):
+                flat.extend(value)
+            else:
+                flat.extend(c for element in value for c in element)
+        return tuple(flat)
 
     def build(v: tuple[Any, ...]) -> Any:
-        points = (
-            (v[4], v[5]),
-            (v[6], v[7]),
-            (v[8], v[9]),
-            (v[10], v[11]),
-            (v[12], v[13]),
-            (v[14], v[15]),
-        )
-        return cls(v[0], v[1], v[2], v[3], points)
+        out: list[Any] = []
+        i = 0
+        for width, array in widths:
+            if array is None:
+                out.append(v[i])
+            elif isinstance(array.element, str):
+                out.append(tuple(v[i : i + width]))
+            else:
+                k = len(array.element.fields)
+                out.append(tuple(tuple(v[j : j + k]) for j in range(i, i + width, k)))
+            i += width
+        return cls(*out)
 
-    return MessageSpec(MsgType.PROFILE_DATA, cls, fields, st, flatten, build)
+    return flatten, build
 
 
 MESSAGES: tuple[MessageSpec, ...] = tuple(

@@ -1,0 +1,13 @@
+"""Numeric limits of the protocol that are not payload layouts (``docs/protocol.md`` §3-4).
+
+A device refuses a value outside these with ``E_OUT_OF_RANGE``; the host may check them first to
+give a clearer error. They are part of the one table (:mod:`eccbridge.protocol.table`) that the
+firmware's header and the Python port's constants are generated from.
+"""
+
+from __future__ import annotations
+
+WATCHDOG_MIN_MS = 50
+"""Shortest host-watchdog timeout ``SET_WATCHDOG`` accepts."""
+WATCHDOG_MAX_MS = 10_000
+"""Longest host-watchdog timeout ``SET_WATCHDOG`` accepts."""
