@@ -26,6 +26,7 @@ PAYLOAD_SIZES: dict[int, int] = {
     0x0C: 8,
     0x0D: 52,
     0x0E: 1,
+    0x0F: 3,
     0x40: 30,
     0x41: 8,
     0x42: 8,

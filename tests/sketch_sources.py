@@ -15,6 +15,7 @@ CODEC = [SKETCH / "protocol.cpp", SKETCH / "protocol_messages.cpp"]
 LOGIC = [
     *(SKETCH / f"{name}.cpp" for name in ("control", "profile", "motion", "report", "device")),
     SKETCH / "commands.cpp",
+    SKETCH / "sync.cpp",
     *CODEC,
 ]
 """Everything the host can build of the sketch: the logic and the codec."""

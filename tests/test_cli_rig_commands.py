@@ -8,6 +8,7 @@ from pathlib import Path
 from click.testing import CliRunner
 
 from eccbridge import profiles
+from eccbridge import protocol as p
 from eccbridge.cli import main
 from eccbridge.recording import BASE_COLUMNS, TRUTH_COLUMNS
 
@@ -22,7 +23,8 @@ def invoke(*args: str) -> tuple[int, str, str]:
 def test_info_prints_the_handshake() -> None:
     code, out, _ = invoke("info", SIM)
     assert code == 0
-    assert "board: virtual" in out and "protocol: 1 (schema 0xF61D0E11)" in out
+    assert "board: virtual" in out
+    assert f"protocol: {p.PROTOCOL_VERSION} (schema 0x{p.SCHEMA_HASH:08X})" in out
 
 
 def test_stop_reports_success() -> None:

@@ -2,7 +2,7 @@
 
 Runs ``make -C firmware/arduino`` (Debian's Arduino core, avr-gcc) into temporary build
 directories and checks what the README promises: an ELF and a HEX, flash and static RAM each at
-most 50% of the Uno's (the Makefile fails the build beyond that), warnings as errors in the
+most 55% of the Uno's (the Makefile fails the build beyond that), warnings as errors in the
 sketch's own files, and 1 Mbaud selectable at build time. Skips when the AVR toolchain or the
 core is missing, unless ECCBRIDGE_REQUIRE_FIRMWARE_TOOLS=1 (CI), where it fails instead.
 """
@@ -23,7 +23,7 @@ CORE = Path("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h")
 SIZE_RE = re.compile(
     r"eccbridge (\w+): flash (\d+) of (\d+) bytes .*static RAM (\d+) of (\d+) bytes"
 )
-BUDGET = 0.50
+BUDGET = 0.55
 
 
 def need_toolchain() -> None:

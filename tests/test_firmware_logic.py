@@ -72,6 +72,7 @@ GROUPS = {
     "pwm8": "8-bit PWM from the duty",
     "quadrature": "x4 quadrature decoding table",
     "codec": "byte-wise CRC, payload-size tables and the interrupt's ESTOP check vs references",
+    "sync": "sync output: pattern from the seed, edges numbered and timed, on/off, flag",
 }
 
 

@@ -26,6 +26,8 @@ VECTORS = json.loads((Path(__file__).parent / "vectors" / "protocol.json").read_
 WARNINGS = ["-Wall", "-Wextra", "-Werror"]
 FUZZ_INPUTS = 1_000_000
 FUZZ_MAX_SECONDS = 60
+SIZES_ARG = ",".join(f"{t:02x}:{n}" for t, n in sorted(PAYLOAD_SIZES.items()))
+"""The reference payload sizes for the fuzzer's own model of the decoder."""
 
 
 def build(out: Path, sources: list[Path], extra: list[str]) -> Path:
@@ -175,7 +177,8 @@ def test_cpp_fuzz_decoder_with_sanitizers(tmp_path: Path) -> None:
         ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"],
     )
     result = run(
-        [str(exe), str(FUZZ_INPUTS), "1", str(FUZZ_MAX_SECONDS)], timeout=FUZZ_MAX_SECONDS + 30
+        [str(exe), str(FUZZ_INPUTS), "1", str(FUZZ_MAX_SECONDS), SIZES_ARG],
+        timeout=FUZZ_MAX_SECONDS + 30,
     )
     print(result.stdout)
     assert result.returncode == 0, result.stdout + result.stderr

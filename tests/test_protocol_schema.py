@@ -52,7 +52,7 @@ def doc_schema_text() -> str:
 
 
 def test_doc_tables_parse_to_every_message() -> None:
-    assert len(doc_messages()) == len(p.MESSAGES) == 20
+    assert len(doc_messages()) == len(p.MESSAGES) == len(p.MsgType) >= 20
 
 
 def test_python_definitions_match_the_doc_tables() -> None:
@@ -66,12 +66,13 @@ def test_schema_hash_everywhere_equal() -> None:
     assert int(section7[1], 16) == p.SCHEMA_HASH
     assert zlib.crc32(doc_schema_text().encode("ascii")) == p.SCHEMA_HASH
     assert p.schema_hash() == p.SCHEMA_HASH
-    assert p.PROTOCOL_VERSION == 1 and "Protocol version: **1**" in DOC
+    assert f"Protocol version: **{p.PROTOCOL_VERSION}**" in DOC
+    assert f"## 7. Schema hash of version {p.PROTOCOL_VERSION}" in DOC
 
 
 def test_schema_text_format() -> None:
     text = p.schema_text()
-    assert text.endswith("\n") and text.count("\n") == 20
+    assert text.endswith("\n") and text.count("\n") == len(p.MESSAGES)
     assert "0x02 HEARTBEAT\n" in text and "\n0x0A RESET_ENCODERS mask:u8\n" in text
     spelled = re.search(r"`(0x0D PROFILE_DATA [^`]*)`", DOC)
     assert spelled is not None and spelled[1] + "\n" in text

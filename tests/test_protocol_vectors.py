@@ -106,7 +106,9 @@ def raw_frame(raw: bytes) -> bytes:
 # Payloads written out by hand from the spec's tables (little-endian, IEEE 754 binary32), not
 # from any codec: 0.5 = 0x3F000000, -0.25 = 0xBE800000, 0.75 = 0x3F400000, 1000 = 0x03E8.
 HAND_PAYLOADS = {
-    "hello": "0100" + "110e1df6",
+    "hello": "0200" + "a1578e42",
+    "set_sync": "01" + "efbe",
+    "event_sync_edge": "505ba603" + "07" + "00" + "ffff",
     "set_duty": "03" + "0000003f" + "000080be",
     "set_telemetry": "f906" + "01",
     "set_watchdog": "f401",

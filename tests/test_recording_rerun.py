@@ -156,7 +156,8 @@ def test_metadata_styles_and_blueprint_are_in_the_file(run_files: tuple[Path, Pa
     st = rb.statics(rrd)
     text = st["/meta"]["TextDocument:text"][0][0]
     for key in (
-        "| firmware | ", "| protocol | 1 (schema 0x", "| port | sim://", "| profile | inline (",
+        "| firmware | ", f"| protocol | {p.PROTOCOL_VERSION} (schema 0x", "| port | sim://",
+        "| profile | inline (",
         "rate 500 Hz", "| counts_per_rev | 1920 |",
     ):  # fmt: skip
         assert key in text, key

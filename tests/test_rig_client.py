@@ -217,7 +217,7 @@ def test_protocol_mismatch_names_both_versions() -> None:
     with pytest.raises(ProtocolMismatchError) as info:
         Rig.connect(lambda: FakeDevice(7, 0x12345678), "fake")
     text = str(info.value)
-    assert "version 1" in text and "version 7" in text
+    assert f"version {p.PROTOCOL_VERSION}" in text and "version 7" in text
     assert f"0x{p.SCHEMA_HASH:08X}" in text and "0x12345678" in text
 
 

@@ -16,12 +16,13 @@
 # needs it (this workaround exists only here, never in the sketch). Hand-written rather than
 # arduino-mk's Arduino.mk because that applies one set of flags to core and sketch alike, and
 # -Werror could not be limited to our files.
-# The build fails when flash or static RAM exceed BUDGET_PCT (50) percent of the board's.
+# The build fails when flash or static RAM exceed BUDGET_PCT (55) percent of the board's (50 until
+# issue 16 and 17 raised it for the sync output and the settings in EEPROM; docs/firmware.md).
 
 BOARD ?= uno
 ARDUINO_DIR ?= /usr/share/arduino
 BUILD_DIR ?= build/$(BOARD)
-BUDGET_PCT ?= 50
+BUDGET_PCT ?= 55
 PORT ?= /dev/ttyACM0
 BAUD ?=
 ECCB_FLAGS ?=

@@ -34,6 +34,7 @@ int ref_payload_size(int type) {
         case 0x08: return 17;
         case 0x09: return 3;
         case 0x0A: case 0x0E: return 1;
+        case 0x0F: return 3;
         case 0x0B: return 2;
         case 0x0C: return 8;
         case 0x0D: return 52;

@@ -70,7 +70,7 @@ TEST(hello_reply_describes_the_firmware) {
     CHECK_EQ(r.max_telemetry_hz, ECCB_BAUD == 115200UL ? 164 : ECCB_MAX_TELEMETRY_HZ);
     CHECK_EQ(r.watchdog_ms, 500);
     CHECK_EQ(r.baud, ECCB_BAUD);
-    CHECK_EQ(r.capabilities, 0x37u);  // closed loop, time + angle profiles, hw wdt, rt estop
+    CHECK_EQ(r.capabilities, 0x77u);  // closed loop, time + angle profiles, hw wdt, rt estop, sync
     // A different protocol version is still answered (the host decides).
     MsgHello old = {0, 0};
     SEND(b, encode_hello, old, 1);

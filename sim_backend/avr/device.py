@@ -13,6 +13,7 @@ count: a slow host only makes the run slower, never different.
 
 from __future__ import annotations
 
+from collections import deque
 from pathlib import Path
 
 from eccbridge.errors import UsageError
@@ -68,6 +69,8 @@ class FirmwareDevice:
             raise UsageError(f"tick_s too small: {tick_s}")
         self.motor_duty = (0.0, 0.0)
         """Mean signed duty of each H-bridge over the last slice (what the physics uses next)."""
+        self.sync_edges: deque[tuple[float, bool]] = deque(maxlen=4096)
+        """The sync LED pin's latest edges, oldest first: (device time in s, level after it)."""
         self.ticks = 0
         self._pending = b""
 
@@ -80,6 +83,11 @@ class FirmwareDevice:
     def model_error(self) -> str | None:
         """Why the body's model stopped, or None while it runs."""
         return self.body.model_error
+
+    @property
+    def sync_led(self) -> bool:
+        """The sync LED's pin (docs/protocol.md 3.1) now."""
+        return self.avr.sync_led
 
     @property
     def counts(self) -> tuple[int, int]:
@@ -108,6 +116,8 @@ class FirmwareDevice:
         self._push()
         self.avr.run_until(end)
         self.motor_duty = self.avr.take_duty()
+        hz = self.avr.frequency
+        self.sync_edges.extend((cycle / hz, level) for cycle, level in self.avr.take_sync_edges())
         self.ticks += 1
 
     def drain(self) -> bytes:

@@ -8,7 +8,8 @@
 // duty each H-bridge applied (OCR0B/OCR0A while the COM bit connects them, the sign from IN1/IN2,
 // 0 while STBY is low) and the bytes the UART sent. It also keeps cycle statistics: the control
 // tick (D13 in an ECCB_TICK_PIN build), interrupt latency (edge or byte to vector) and the time
-// spent in interrupt handlers.
+// spent in interrupt handlers. The sync LED's pin (A0 = PC0, docs/protocol.md 3.1) is watched:
+// each change with its cycle, for the simulated camera.
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -41,6 +42,7 @@
 
 #define RXQ_SIZE 4096
 #define TXQ_SIZE 8192
+#define SYNCQ_SIZE 256  // sync LED edges between two pulls (at least 50 ms apart)
 
 typedef struct {
     int32_t count;    // count injected so far
@@ -71,6 +73,11 @@ typedef struct {
     uint64_t rx_next;  // earliest cycle of the next injected byte
     uint8_t txq[TXQ_SIZE];
     uint32_t tx_n, tx_lost;
+    // the sync LED: its level and the edges not yet pulled
+    int sync_level;
+    uint64_t sync_cycle[SYNCQ_SIZE];
+    uint8_t sync_value[SYNCQ_SIZE];
+    uint32_t sync_n;
     // duty accounting
     uint32_t out_key;
     double duty_now[2], duty_acc[2];
@@ -111,6 +118,19 @@ static void tick_hook(struct avr_irq_t* irq, uint32_t value, void* param) {
         ++h->st.tick_n;
         h->st.tick_total += d;
         if (d > h->st.tick_max) h->st.tick_max = d;
+    }
+}
+
+static void sync_hook(struct avr_irq_t* irq, uint32_t value, void* param) {
+    (void)irq;
+    eh_t* h = (eh_t*)param;
+    const int level = value != 0;
+    if (level == h->sync_level) return;
+    h->sync_level = level;
+    if (h->sync_n < SYNCQ_SIZE) {
+        h->sync_cycle[h->sync_n] = h->avr->cycle;
+        h->sync_value[h->sync_n] = (uint8_t)level;
+        ++h->sync_n;
     }
 }
 
@@ -228,6 +248,8 @@ int eh_run_until(eh_t* h, uint64_t until);
 void eh_take_duty(eh_t* h, double* out);
 void eh_outputs(const eh_t* h, uint8_t* out);
 void eh_set_measure(eh_t* h, int on);
+int eh_sync_level(const eh_t* h);
+int eh_sync_pull(eh_t* h, uint64_t* cycles, uint8_t* levels, int cap);
 void eh_get_stats(const eh_t* h, eh_stats_t* out);
 int eh_stats_size(void);
 
@@ -270,6 +292,7 @@ eh_t* eh_open(const char* elf_path, char* err, int err_len) {
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT),
                             tx_hook, h);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('B'), 5), tick_hook, h);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('C'), 0), sync_hook, h);
     const uint8_t a_bits[2] = {2, 3}, b_bits[2] = {4, 7};
     for (int i = 0; i < 2; ++i) {
         wheel_t* w = &h->w[i];
@@ -377,5 +400,17 @@ void eh_set_measure(eh_t* h, int on) {
 }
 
 void eh_get_stats(const eh_t* h, eh_stats_t* out) { *out = h->st; }
+
+int eh_sync_level(const eh_t* h) { return h->sync_level; }
+
+int eh_sync_pull(eh_t* h, uint64_t* cycles, uint8_t* levels, int cap) {
+    const int n = (int)h->sync_n < cap ? (int)h->sync_n : cap;
+    memcpy(cycles, h->sync_cycle, (size_t)n * sizeof *cycles);
+    memcpy(levels, h->sync_value, (size_t)n);
+    memmove(h->sync_cycle, h->sync_cycle + n, (h->sync_n - (uint32_t)n) * sizeof *cycles);
+    memmove(h->sync_value, h->sync_value + n, h->sync_n - (uint32_t)n);
+    h->sync_n -= (uint32_t)n;
+    return n;
+}
 
 int eh_stats_size(void) { return (int)sizeof(eh_stats_t); }

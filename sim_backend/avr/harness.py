@@ -82,6 +82,10 @@ def _load() -> ctypes.CDLL:
             lib.eh_set_measure.argtypes = [vp, i32]
             lib.eh_get_stats.argtypes = [vp, ctypes.POINTER(_Stats)]
             lib.eh_stats_size.restype = i32
+            lib.eh_sync_level.restype = i32
+            lib.eh_sync_level.argtypes = [vp]
+            lib.eh_sync_pull.restype = i32
+            lib.eh_sync_pull.argtypes = [vp, ctypes.POINTER(u64), u8p, i32]
             if lib.eh_stats_size() != ctypes.sizeof(_Stats):
                 raise UsageError("the simavr harness library does not match its binding")
             _lib = lib
@@ -100,6 +104,8 @@ class Avr:
         self._h: int | None = handle
         self._txbuf = (ctypes.c_uint8 * 8192)()
         self._duty = (ctypes.c_double * 2)()
+        self._sync_cycles = (ctypes.c_uint64 * 64)()
+        self._sync_levels = (ctypes.c_uint8 * 64)()
         self.frequency = int(self._lib.eh_frequency(handle))
 
     def _handle(self) -> int:
@@ -144,6 +150,21 @@ class Avr:
         buf = (ctypes.c_uint8 * 5)()
         self._lib.eh_outputs(self._handle(), buf)
         return bytes(buf)
+
+    @property
+    def sync_led(self) -> bool:
+        """The sync LED's pin (A0 = PC0) now."""
+        return bool(self._lib.eh_sync_level(self._handle()))
+
+    def take_sync_edges(self) -> list[tuple[int, bool]]:
+        """The sync LED pin's changes since the last call: (cycle, level after it), in order."""
+        out: list[tuple[int, bool]] = []
+        cycles, levels = self._sync_cycles, self._sync_levels
+        while True:
+            n = int(self._lib.eh_sync_pull(self._handle(), cycles, levels, len(cycles)))
+            out += [(int(cycles[i]), bool(levels[i])) for i in range(n)]
+            if n < len(cycles):
+                return out
 
     def set_measure(self, on: bool) -> None:
         """Start (or stop) the interrupt measurements; clears all statistics."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -38,11 +39,14 @@ CAPABILITIES = (
     | p.Capability.ANGLE_PROFILES
     | p.Capability.GROUND_TRUTH
     | p.Capability.RT_ESTOP
+    | p.Capability.SYNC_OUTPUT
 )
 """What the virtual board offers: everything but the hardware watchdog (it has no MCU)."""
 
 GROUND_TRUTH_FRAME_BYTES = 60
 _I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
+SYNC_EDGES_KEPT = 4096
+"""How many of the sync LED's latest edges :attr:`VirtualDevice.sync_edges` keeps (8 minutes)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,6 +94,10 @@ class VirtualDevice:
         """The physics of the body and both wheels (:mod:`.body`)."""
         self.motor_duty = (0.0, 0.0)
         """What the H-bridges apply: the PWM-quantised duties, 0 while the ESTOP is latched."""
+        self.sync_led = False
+        """The sync LED (docs/protocol.md 3.1) now: its level since the start of the last tick."""
+        self.sync_edges: deque[tuple[float, bool]] = deque(maxlen=SYNC_EDGES_KEPT)
+        """The sync LED's latest edges, oldest first: (device time in s, level after the edge)."""
 
         self.ticks = 0
         self._tx = bytearray()
@@ -184,6 +192,7 @@ class VirtualDevice:
         if link.rx_errors != dropped or link.rx_overflows != overflows:
             link = self._link_stats = fw.LinkStats(dropped, overflows)
         raw = self._read_raw()
+        self._write_sync_led()
         dev.tick(t_us, raw, link)
         if self.trace is not None:
             w = dev.motion.w
@@ -301,6 +310,13 @@ class VirtualDevice:
             return fw.wrap_i32(c0), fw.wrap_i32(c1)
         return c0, c1
 
+    def _write_sync_led(self) -> None:
+        """The sketch's first act in a tick: the sync output's level to its pin (an LED)."""
+        level = bool(self.fw.sync.out)
+        if level != self.sync_led:
+            self.sync_led = level
+            self.sync_edges.append((self.ticks * self._dt, level))
+
     def _motors_apply(self) -> None:
         """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
         if self.fw.estop.latched:
@@ -330,7 +346,7 @@ class VirtualDevice:
         return p.GroundTruth(
             t_us, f32(g.x_m), f32(g.y_m), f32(g.theta_rad), f32(g.vx_m_s), f32(g.vy_m_s),
             f32(g.wz_rad_s), f32(g.normal_n), f32(g.friction_x_n), f32(g.friction_y_n),
-            f32(g.phi0_rad), f32(g.phi1_rad), g.contact, 0, 0,
+            f32(g.phi0_rad), f32(g.phi1_rad), g.contact, self.fw.sync.pin, 0,
         )  # fmt: skip
 
 

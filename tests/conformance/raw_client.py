@@ -207,5 +207,6 @@ class RawClient:
         self.ack(p.ClearEstop())
         self.ack(p.SetTelemetry(0, 0))
         self.ack(p.SetWatchdog(500))
+        self.command(p.SetSync(0, 0))  # off; a device without a sync output refuses it
         self.skip_to_end(0.05)
         return reply

@@ -61,7 +61,7 @@ def test_handshake_fields(client: RawClient, backend: Backend) -> None:
     assert r.max_telemetry_hz == min(r.control_rate_hz, r.baud * 8 // 5600)
     assert r.watchdog_ms == 500
     assert r.board in (p.Board.UNO, p.Board.MEGA2560, p.Board.VIRTUAL)
-    assert r.capabilities & ~0x3F == 0
+    assert r.capabilities & ~sum(p.Capability) == 0
     assert (r.board == p.Board.VIRTUAL) == backend.virtual
 
 

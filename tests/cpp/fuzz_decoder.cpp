@@ -40,15 +40,25 @@ uint16_t ref_crc(const uint8_t* p, size_t n) {
     return crc;
 }
 
-int ref_size(uint8_t type) {
-    static const uint8_t types[] = {0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0A,
-                                    0x0B, 0x0C, 0x0D, 0x0E, 0x40, 0x41, 0x42, 0x43, 0x44, 0x70};
-    static const uint8_t sizes[] = {6, 0, 9, 9, 0, 0, 0, 17, 3, 1, 2, 8, 52, 1, 30, 8, 8, 48, 8, 52};
-    for (size_t i = 0; i < sizeof types; ++i) {
-        if (types[i] == type) return sizes[i];
+// The payload size of every type of the spec, from the Python test's independent table
+// (tests/protocol_reference.py), given as "TT:SS,TT:SS,..." in hex and decimal: -1 = undefined.
+int g_ref_sizes[256];
+uint8_t KNOWN[256];
+size_t N_KNOWN = 0;
+
+void parse_sizes(const char* spec) {
+    for (int t = 0; t < 256; ++t) g_ref_sizes[t] = -1;
+    while (*spec) {
+        char* end;
+        const unsigned long type = strtoul(spec, &end, 16);
+        const unsigned long size = strtoul(end + 1, &end, 10);
+        g_ref_sizes[type & 0xFF] = (int)size;
+        KNOWN[N_KNOWN++] = (uint8_t)type;
+        spec = *end == ',' ? end + 1 : end;
     }
-    return -1;
 }
+
+int ref_size(uint8_t type) { return g_ref_sizes[type]; }
 
 enum Cause { C_OK, C_CRC, C_COBS, C_LENGTH, C_UNKNOWN, N_CAUSES };
 const char* const CAUSE_NAMES[N_CAUSES] = {"ok", "crc", "cobs", "length", "unknown_type"};
@@ -114,15 +124,13 @@ void fail(const char* what, unsigned long input) {
     if (failures++ < 10) printf("FAIL input %lu: %s\n", input, what);
 }
 
-const uint8_t KNOWN[] = {0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0A,
-                         0x0B, 0x0C, 0x0D, 0x0E, 0x40, 0x41, 0x42, 0x43, 0x44, 0x70};
 
 size_t make_input(Rng& rng, uint8_t* buf, size_t cap) {
     uint32_t kind = rng.below(100);
     size_t n = 0;
     if (kind < 60) {
         // A valid frame (ESTOP often, for the ISR check), then 0..4 mutations.
-        uint8_t type = rng.below(8) == 0 ? (uint8_t)MSG_ESTOP : KNOWN[rng.below(sizeof KNOWN)];
+        uint8_t type = rng.below(8) == 0 ? (uint8_t)MSG_ESTOP : KNOWN[rng.below((uint32_t)N_KNOWN)];
         uint8_t payload[PROTO_MAX_PAYLOAD];
         size_t len = (size_t)ref_size(type);
         for (size_t i = 0; i < len; ++i) payload[i] = rng.below(4) == 0 ? 0 : rng.byte();
@@ -153,7 +161,7 @@ size_t make_input(Rng& rng, uint8_t* buf, size_t cap) {
         uint8_t payload[PROTO_MAX_PAYLOAD];
         size_t len = rng.below(PROTO_MAX_PAYLOAD + 1);
         for (size_t i = 0; i < len; ++i) payload[i] = rng.byte();
-        uint8_t type = rng.below(2) ? rng.byte() : KNOWN[rng.below(sizeof KNOWN)];
+        uint8_t type = rng.below(2) ? rng.byte() : KNOWN[rng.below((uint32_t)N_KNOWN)];
         n = ref_frame(type, 0, (uint16_t)rng.next(), payload, len, buf) - 1;
     } else if (kind < 85) {
         n = rng.below(80);
@@ -203,6 +211,11 @@ int main(int argc, char** argv) {
     unsigned long inputs = argc > 1 ? strtoul(argv[1], NULL, 10) : 1000000UL;
     Rng rng = {argc > 2 ? strtoull(argv[2], NULL, 10) * 0x9E3779B97F4A7C15ULL + 1 : 1};
     double max_seconds = argc > 3 ? atof(argv[3]) : 60.0;
+    if (argc < 5) {
+        fprintf(stderr, "usage: fuzz_decoder INPUTS SEED MAX_SECONDS TT:SS,... (payload sizes)\n");
+        return 2;
+    }
+    parse_sizes(argv[4]);
     clock_t started = clock();
 
     ProtoDecoder dec;

@@ -22,6 +22,7 @@
     F(points[1].y) F(points[2].x) F(points[2].y) F(points[3].x) F(points[3].y) F(points[4].x)    \
     F(points[4].y) F(points[5].x) F(points[5].y)
 #define FIELDS_PROFILE_START(F) F(mask)
+#define FIELDS_SET_SYNC(F) F(enable) F(seed)
 #define FIELDS_HELLO_REPLY(F)                                                                    \
     F(hello_seq) F(protocol_version) F(schema_hash) F(fw_major) F(fw_minor) F(fw_patch) F(board) \
     F(n_wheels) F(max_profile_points) F(counts_per_rev) F(control_rate_hz) F(max_telemetry_hz)   \
@@ -35,7 +36,7 @@
 #define FIELDS_EVENT(F) F(t_us) F(event) F(wheel) F(detail)
 #define FIELDS_GROUND_TRUTH(F)                                                                   \
     F(t_us) F(x_m) F(y_m) F(theta_rad) F(vx_m_s) F(vy_m_s) F(wz_rad_s) F(normal_n)               \
-    F(friction_x_n) F(friction_y_n) F(phi0_rad) F(phi1_rad) F(contact) F(reserved) F(reserved2)
+    F(friction_x_n) F(friction_y_n) F(phi0_rad) F(phi1_rad) F(contact) F(sync_led) F(reserved2)
 
 // M(type id, struct, codec suffix, field list) for every type with a payload.
 #define PROTO_MESSAGES(M)                                                           \
@@ -49,6 +50,7 @@
     M(MSG_PROFILE_BEGIN, MsgProfileBegin, profile_begin, FIELDS_PROFILE_BEGIN)      \
     M(MSG_PROFILE_DATA, MsgProfileData, profile_data, FIELDS_PROFILE_DATA)          \
     M(MSG_PROFILE_START, MsgProfileStart, profile_start, FIELDS_PROFILE_START)      \
+    M(MSG_SET_SYNC, MsgSetSync, set_sync, FIELDS_SET_SYNC)                          \
     M(MSG_HELLO_REPLY, MsgHelloReply, hello_reply, FIELDS_HELLO_REPLY)              \
     M(MSG_ACK, MsgAck, ack, FIELDS_ACK)                                             \
     M(MSG_NACK, MsgNack, nack, FIELDS_NACK)                                         \

@@ -149,6 +149,8 @@ def build() -> list[dict[str, Any]]:
             16,
         ),
         vector("profile_start", "both wheels", p.ProfileStart(p.WheelMask.BOTH), 17),
+        vector("set_sync", "the sync output on, with a seed", p.SetSync(1, 0xBEEF), 18),
+        vector("set_sync_off", "the sync output off, seed 0 (kept)", p.SetSync(0, 0), 19),
         vector(
             "hello_reply_uno",
             "an Uno at 1 Mbaud with all capabilities but ground truth",
@@ -171,7 +173,8 @@ def build() -> list[dict[str, Any]]:
                 | p.Capability.TIME_PROFILES
                 | p.Capability.ANGLE_PROFILES
                 | p.Capability.HW_WATCHDOG
-                | p.Capability.RT_ESTOP,
+                | p.Capability.RT_ESTOP
+                | p.Capability.SYNC_OUTPUT,
             ),
             0,
         ),
@@ -203,7 +206,7 @@ def build() -> list[dict[str, Any]]:
                 f32(31.4),
                 -16384,
                 32767,
-                p.TelemetryFlag.SATURATED1 | p.TelemetryFlag.RX_ERROR,
+                p.TelemetryFlag.SATURATED1 | p.TelemetryFlag.RX_ERROR | p.TelemetryFlag.SYNC_LED,
                 p.WheelMode.SPEED,
                 p.WheelMode.PROFILE,
                 612,
@@ -256,6 +259,12 @@ def build() -> list[dict[str, Any]]:
             77,
         ),
         vector(
+            "event_sync_edge",
+            "EVENT(SYNC_EDGE): edge 65535 (off) at a tick time",
+            p.Event(61_234_000, p.EventCode.SYNC_EDGE, 0, 0xFFFF),
+            78,
+        ),
+        vector(
             "ground_truth",
             "maximum device frame (60 bytes on the wire), tiny and huge floats",
             p.GroundTruth(
@@ -272,7 +281,7 @@ def build() -> list[dict[str, Any]]:
                 f32(3.4028234663852886e38),
                 f32(1.401298464324817e-45),
                 1,
-                0,
+                1,
                 0,
             ),
             0xFFFE,

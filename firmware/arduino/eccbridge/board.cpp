@@ -1,4 +1,4 @@
-// Reset cause, hardware watchdog, LED (see board.h). AVR only.
+// Reset cause, hardware watchdog, LEDs (see board.h). AVR only.
 #include "board.h"
 
 #include <Arduino.h>
@@ -73,3 +73,11 @@ void board_led(bool on) {
     ECCB_OUT_SET(LED_PORT, LED_BIT, on);
     SREG = sreg;
 }
+
+void board_sync_init() {
+    ECCB_OUT_LOW(SYNC_PORT, SYNC_BIT);
+    SYNC_DDR |= (uint8_t)SYNC_BIT;  // nothing else uses this port: no interrupt masking
+}
+
+// A single sbi/cbi: the port is in the I/O space on both boards.
+void board_sync(bool on) { ECCB_OUT_SET(SYNC_PORT, SYNC_BIT, on); }

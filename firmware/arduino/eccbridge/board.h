@@ -1,4 +1,4 @@
-// Board services: reset cause, the AVR hardware watchdog, the fault LED. AVR only.
+// Board services: reset cause, the AVR hardware watchdog, the fault LED, the sync LED. AVR only.
 //
 // The hardware watchdog guards against a hung main loop: it runs in interrupt-then-reset mode
 // with a 120 ms timeout. If the loop stops calling board_wdt_kick(), the first timeout's
@@ -18,5 +18,8 @@ void board_wdt_start();
 void board_wdt_kick();
 void board_led_init();
 void board_led(bool on);
+// The sync output (docs/protocol.md 3.1): an LED for the camera on PIN_SYNC_LED, off at init.
+void board_sync_init();
+void board_sync(bool on);
 
 #endif  // ECCB_BOARD_H

@@ -202,6 +202,19 @@ Result profile_start_cmd(Device* d, const ProtoFrame& f, uint32_t now) {
     return ok(0);
 }
 
+Result set_sync(Device* d, const ProtoFrame& f) {
+    const uint8_t enable = f.payload[OFF_SET_SYNC_ENABLE];  // the decoder checked the length
+    if (enable > 1) {
+        return fail(E_OUT_OF_RANGE, 0);
+    }
+    if (enable) {
+        d->sync.enable(proto_get_u16(f.payload + OFF_SET_SYNC_SEED));
+    } else {
+        d->sync.disable();
+    }
+    return ok(0);
+}
+
 Result execute(Device* d, const ProtoFrame& f, uint32_t now, const int32_t raw[ECCB_N_WHEELS]) {
     switch (f.type) {
         case MSG_HEARTBEAT:
@@ -236,6 +249,8 @@ Result execute(Device* d, const ProtoFrame& f, uint32_t now, const int32_t raw[E
             return profile_data_cmd(d, f);
         case MSG_PROFILE_START:
             return profile_start_cmd(d, f, now);
+        case MSG_SET_SYNC:
+            return set_sync(d, f);
         default:
             // A valid frame of a type that is not a host command (e.g. a device-to-host type).
             return fail(E_UNKNOWN_TYPE, 0);
@@ -290,7 +305,7 @@ MsgHelloReply commands_hello_reply(const Device& d) {
     m.watchdog_ms = d.host_wd.timeout_ms();
     m.baud = ECCB_BAUD;
     m.capabilities = CAP_CLOSED_LOOP_SPEED | CAP_TIME_PROFILES | CAP_ANGLE_PROFILES |
-                     CAP_HW_WATCHDOG | CAP_RT_ESTOP;
+                     CAP_HW_WATCHDOG | CAP_RT_ESTOP | CAP_SYNC_OUTPUT;
     return m;
 }
 

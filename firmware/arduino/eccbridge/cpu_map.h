@@ -14,6 +14,7 @@
 //   motor 1 IN1 / IN2     D10 / D11              D10 / D11
 //   driver STBY           D12                    D12
 //   fault LED             D13 (LED_BUILTIN)      D13
+//   sync LED (camera)     A0  PC0                A0  PF0
 //   UART                  D0/D1 (USART0)         D0/D1 (USART0)
 //
 // H-bridge: TB6612FNG style, two direction pins per motor: IN1 high / IN2 low = positive duty
@@ -24,7 +25,8 @@
 //
 // Why these pins: encoder A must be on external interrupts 2 and 3; PWM on 5 and 6 is Timer0's
 // fast PWM (the only PWM the simavr emulator models, and millis()/micros() keep working); the
-// direction pins avoid the UART, the encoder pins and the PWM pins. On the Uno all four encoder
+// direction pins avoid the UART, the encoder pins and the PWM pins; the sync LED takes the first
+// analog pin, free on both boards, on a port nothing else writes (so no interrupt masking). On the Uno all four encoder
 // inputs are on port D, so every encoder interrupt decodes from one PIND read. The Mega has no
 // pin-change interrupt near D4/D7, so B moves to two more external interrupts (D18/D19, the
 // otherwise unused Serial1 pins).
@@ -41,6 +43,7 @@
 #define PIN_M1_IN2 11
 #define PIN_STBY 12
 #define PIN_FAULT_LED 13
+#define PIN_SYNC_LED A0  // 14 on the Uno, 54 on the Mega
 
 #if defined(__AVR_ATmega328P__)
 
@@ -94,6 +97,9 @@
 #define BRIDGE_DDR DDRB  // IN1/IN2 of both motors and STBY
 #define BRIDGE_DDR_BITS (M0_IN1_BIT | M0_IN2_BIT | M1_IN1_BIT | M1_IN2_BIT | STBY_BIT)
 #define LED_DDR DDRB
+#define SYNC_PORT PORTC  // A0
+#define SYNC_DDR DDRC
+#define SYNC_BIT _BV(0)
 
 #elif defined(__AVR_ATmega2560__)
 
@@ -146,6 +152,9 @@
 #define M0_DDR DDRH  // IN1, IN2
 #define M1_DDR DDRB  // IN1, IN2, and STBY and the LED
 #define LED_DDR DDRB
+#define SYNC_PORT PORTF  // A0
+#define SYNC_DDR DDRF
+#define SYNC_BIT _BV(0)
 
 #else
 #error "eccbridge supports the ATmega328P (Uno) and the ATmega2560 (Mega 2560)"

@@ -12,6 +12,7 @@ void device_init(Device* d, uint32_t now_us,
     d->motion.init(raw);
     d->host_wd.set_timeout(ECCB_WATCHDOG_MS);
     d->sched.init(now_us);
+    d->sync.init();
     d->reset_cause = reset_cause;
     d->mcu_wdt_reset = (reset_cause & 0x08u) != 0;
 }
@@ -91,6 +92,9 @@ __attribute__((noinline)) void send_telemetry(Device* d, uint32_t t_us, const Li
     if (mo.w[1].saturated()) {
         flags |= TF_SATURATED1;
     }
+    if (d->sync.pin) {
+        flags |= TF_SYNC_LED;
+    }
     m.flags = flags;
     m.mode0 = mo.w[0].mode;
     m.mode1 = mo.w[1].mode;
@@ -109,6 +113,7 @@ __attribute__((noinline)) void send_telemetry(Device* d, uint32_t t_us, const Li
 
 void device_tick(Device* d, uint32_t t_us, const int32_t raw[ECCB_N_WHEELS],
                  const LinkStats& link) {
+    d->sync.tick(t_us, &d->out.events);  // first: the edge the sketch's pin write just made
     device_service_estop(d, t_us);
     if (d->host_wd.check(t_us)) {
         d->out.events.push(t_us, EV_HOST_TIMEOUT, 0, 0);

@@ -14,6 +14,7 @@
 #include "motion.h"
 #include "report.h"
 #include "safety.h"
+#include "sync.h"
 
 // Receive-side counters owned by the UART driver and the frame decoder (cumulative, wrapping).
 struct LinkStats {
@@ -37,6 +38,7 @@ struct Device {
     EstopLatch estop;
     TickScheduler sched;
     Reporter out;
+    SyncOutput sync;
     AnswerMemory last;
     int32_t enc_offset[ECCB_N_WHEELS];  // raw count at the last RESET_ENCODERS
     int32_t count[ECCB_N_WHEELS];       // host counts (raw - offset) at the last tick
@@ -69,7 +71,8 @@ void device_service_estop(Device* d, uint32_t now_us);
 // Whether the next device_tick() is a telemetry tick (sends or drops a frame): the only ticks
 // that read their LinkStats, so the sketch gathers them only then.
 inline bool device_telemetry_due(const Device* d) { return d->tel_n != 0 && d->tel_countdown == 1; }
-// One control tick starting at t_us with the raw encoder counts read at its start.
+// One control tick starting at t_us with the raw encoder counts read at its start (the sketch has
+// written sync.out to the sync output's pin just before).
 void device_tick(Device* d, uint32_t t_us, const int32_t raw[ECCB_N_WHEELS],
                  const LinkStats& link);
 

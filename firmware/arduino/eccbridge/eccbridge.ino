@@ -4,7 +4,8 @@
 // This file holds setup() and loop() only; every concern has its own file (as in Grbl):
 //   config.h     compile-time options          cpu_map.h   pins and registers per board
 //   serial       UART rings, real-time ESTOP   encoders    quadrature interrupts
-//   motors       H-bridge outputs              board       reset cause, AVR watchdog, LED
+//   motors       H-bridge outputs              board       reset cause, AVR watchdog, LEDs
+//   sync         the camera's sync LED pattern (plain C++, host-tested)
 //   control      speed estimate, PID, tick scheduler (plain C++, host-tested)
 //   profile      profile tables and executor   (plain C++, host-tested)
 //   safety.h     host watchdog, e-stop latch   (plain C++, host-tested)
@@ -29,6 +30,7 @@ void setup() {
     const uint16_t cause = board_reset_cause();
     motors_init();  // outputs off before anything else
     board_led_init();
+    board_sync_init();
     encoders_init();
     int32_t raw[ECCB_N_WHEELS];
     encoders_read(raw);
@@ -44,6 +46,7 @@ void loop() {
     // Control tick, when due (micros() scheduler: Timer0 keeps micros() and the PWM on 5/6).
     const uint32_t now = micros();
     if (g_dev.sched.poll(now)) {
+        board_sync(g_dev.sync.out);  // first, so that the edge is at `now` (device_tick reports it)
 #if ECCB_TICK_PIN
         board_led(true);
 #endif

@@ -18,8 +18,8 @@
 // ---------------------------------------------------------------------------------------------
 // Limits
 
-static const uint16_t PROTOCOL_VERSION = 1;  // HELLO.protocol_version of this table.
-static const uint32_t SCHEMA_HASH = 0xF61D0E11UL;  // CRC-32 of the schema text (section 7).
+static const uint16_t PROTOCOL_VERSION = 2;  // HELLO.protocol_version of this table.
+static const uint32_t SCHEMA_HASH = 0x428E57A1UL;  // CRC-32 of the schema text (section 7).
 static const uint8_t PROTO_HEADER_SIZE = 4;  // type, flags, seq (u16)
 static const uint8_t PROTO_CRC_SIZE = 2;  // CRC-16, little-endian
 static const uint8_t PROTO_MIN_RAW = 6;  // header + CRC, empty payload
@@ -30,6 +30,9 @@ static const uint8_t PROTO_MAX_FRAME = 64;  // on the wire, delimiter included
 static const uint8_t PROFILE_DATA_POINTS = 6;  // point slots per PROFILE_DATA
 static const uint16_t WATCHDOG_MIN_MS = 50;  // SET_WATCHDOG's lower bound
 static const uint16_t WATCHDOG_MAX_MS = 10000;  // SET_WATCHDOG's upper bound
+static const uint8_t SYNC_MIN_TICKS = 50;  // shortest sync interval, ticks
+static const uint8_t SYNC_SPAN_MASK = 127;  // sync interval: min + (x & mask)
+static const uint16_t SYNC_BOOT_STATE = 0xACE1;  // sync generator after boot
 
 // ---------------------------------------------------------------------------------------------
 // Enums
@@ -50,6 +53,7 @@ enum ProtoType {
     MSG_PROFILE_BEGIN = 0x0C,
     MSG_PROFILE_DATA = 0x0D,
     MSG_PROFILE_START = 0x0E,
+    MSG_SET_SYNC = 0x0F,
     MSG_HELLO_REPLY = 0x40,
     MSG_ACK = 0x41,
     MSG_NACK = 0x42,
@@ -84,6 +88,7 @@ static const uint16_t TF_RX_ERROR = 0x0010;
 static const uint16_t TF_MCU_WATCHDOG_RESET = 0x0020;
 static const uint16_t TF_SATURATED0 = 0x0040;
 static const uint16_t TF_SATURATED1 = 0x0080;
+static const uint16_t TF_SYNC_LED = 0x0100;
 
 // TELEMETRY.mode0 / mode1.
 enum ProtoMode {
@@ -100,7 +105,8 @@ enum ProtoEvent {
     EV_ESTOP = 3,
     EV_ESTOP_CLEARED = 4,
     EV_PROFILE_DONE = 5,
-    EV_PROFILE_ABORTED = 6
+    EV_PROFILE_ABORTED = 6,
+    EV_SYNC_EDGE = 7
 };
 
 // HELLO_REPLY.board ids.
@@ -117,6 +123,7 @@ static const uint32_t CAP_ANGLE_PROFILES = 0x00000004UL;
 static const uint32_t CAP_GROUND_TRUTH = 0x00000008UL;
 static const uint32_t CAP_HW_WATCHDOG = 0x00000010UL;
 static const uint32_t CAP_RT_ESTOP = 0x00000020UL;
+static const uint32_t CAP_SYNC_OUTPUT = 0x00000040UL;
 
 // Wheel mask bits (mask fields).
 static const uint8_t MASK_WHEEL0 = 0x01;
@@ -152,6 +159,7 @@ static const uint8_t PL_SET_WATCHDOG = 2;
 static const uint8_t PL_PROFILE_BEGIN = 8;
 static const uint8_t PL_PROFILE_DATA = 52;
 static const uint8_t PL_PROFILE_START = 1;
+static const uint8_t PL_SET_SYNC = 3;
 static const uint8_t PL_HELLO_REPLY = 30;
 static const uint8_t PL_ACK = 8;
 static const uint8_t PL_NACK = 8;
@@ -194,6 +202,8 @@ static const uint8_t OFF_PROFILE_DATA_RESERVED = 3;
 static const uint8_t OFF_PROFILE_DATA_POINTS = 4;
 static const uint8_t N_PROFILE_DATA_POINTS = 6;
 static const uint8_t OFF_PROFILE_START_MASK = 0;
+static const uint8_t OFF_SET_SYNC_ENABLE = 0;
+static const uint8_t OFF_SET_SYNC_SEED = 1;
 static const uint8_t OFF_HELLO_REPLY_HELLO_SEQ = 0;
 static const uint8_t OFF_HELLO_REPLY_PROTOCOL_VERSION = 2;
 static const uint8_t OFF_HELLO_REPLY_SCHEMA_HASH = 4;
@@ -251,7 +261,7 @@ static const uint8_t OFF_GROUND_TRUTH_FRICTION_Y_N = 36;
 static const uint8_t OFF_GROUND_TRUTH_PHI0_RAD = 40;
 static const uint8_t OFF_GROUND_TRUTH_PHI1_RAD = 44;
 static const uint8_t OFF_GROUND_TRUTH_CONTACT = 48;
-static const uint8_t OFF_GROUND_TRUTH_RESERVED = 49;
+static const uint8_t OFF_GROUND_TRUTH_SYNC_LED = 49;
 static const uint8_t OFF_GROUND_TRUTH_RESERVED2 = 50;
 
 // ---------------------------------------------------------------------------------------------
@@ -319,6 +329,11 @@ struct MsgProfileData {
 
 struct MsgProfileStart {
     uint8_t mask;
+};
+
+struct MsgSetSync {
+    uint8_t enable;
+    uint16_t seed;
 };
 
 struct MsgHelloReply {
@@ -394,7 +409,7 @@ struct MsgGroundTruth {
     float phi0_rad;
     float phi1_rad;
     uint8_t contact;
-    uint8_t reserved;
+    uint8_t sync_led;
     uint16_t reserved2;
 };
 
@@ -491,6 +506,12 @@ static_assert(OFF_PROFILE_START_MASK == 0, "PROFILE_START.mask");
 static_assert(PROTO_IS_UNSIGNED(MsgProfileStart::mask, 1), "MsgProfileStart::mask is not u8");
 static_assert(PL_PROFILE_START == OFF_PROFILE_START_MASK + 1, "PROFILE_START: payload size");
 static_assert(PL_PROFILE_START <= PROTO_MAX_PAYLOAD, "PROFILE_START: payload too large");
+static_assert(OFF_SET_SYNC_ENABLE == 0, "SET_SYNC.enable");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSync::enable, 1), "MsgSetSync::enable is not u8");
+static_assert(OFF_SET_SYNC_SEED == OFF_SET_SYNC_ENABLE + 1, "SET_SYNC.seed");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSync::seed, 2), "MsgSetSync::seed is not u16");
+static_assert(PL_SET_SYNC == OFF_SET_SYNC_SEED + 2, "SET_SYNC: payload size");
+static_assert(PL_SET_SYNC <= PROTO_MAX_PAYLOAD, "SET_SYNC: payload too large");
 static_assert(OFF_HELLO_REPLY_HELLO_SEQ == 0, "HELLO_REPLY.hello_seq");
 static_assert(PROTO_IS_UNSIGNED(MsgHelloReply::hello_seq, 2), "MsgHelloReply::hello_seq is not u16");
 static_assert(OFF_HELLO_REPLY_PROTOCOL_VERSION == OFF_HELLO_REPLY_HELLO_SEQ + 2, "HELLO_REPLY.protocol_version");
@@ -615,9 +636,9 @@ static_assert(OFF_GROUND_TRUTH_PHI1_RAD == OFF_GROUND_TRUTH_PHI0_RAD + 4, "GROUN
 static_assert(PROTO_IS_F32(MsgGroundTruth::phi1_rad), "MsgGroundTruth::phi1_rad is not f32");
 static_assert(OFF_GROUND_TRUTH_CONTACT == OFF_GROUND_TRUTH_PHI1_RAD + 4, "GROUND_TRUTH.contact");
 static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::contact, 1), "MsgGroundTruth::contact is not u8");
-static_assert(OFF_GROUND_TRUTH_RESERVED == OFF_GROUND_TRUTH_CONTACT + 1, "GROUND_TRUTH.reserved");
-static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::reserved, 1), "MsgGroundTruth::reserved is not u8");
-static_assert(OFF_GROUND_TRUTH_RESERVED2 == OFF_GROUND_TRUTH_RESERVED + 1, "GROUND_TRUTH.reserved2");
+static_assert(OFF_GROUND_TRUTH_SYNC_LED == OFF_GROUND_TRUTH_CONTACT + 1, "GROUND_TRUTH.sync_led");
+static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::sync_led, 1), "MsgGroundTruth::sync_led is not u8");
+static_assert(OFF_GROUND_TRUTH_RESERVED2 == OFF_GROUND_TRUTH_SYNC_LED + 1, "GROUND_TRUTH.reserved2");
 static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::reserved2, 2), "MsgGroundTruth::reserved2 is not u16");
 static_assert(PL_GROUND_TRUTH == OFF_GROUND_TRUTH_RESERVED2 + 2, "GROUND_TRUTH: payload size");
 static_assert(PL_GROUND_TRUTH <= PROTO_MAX_PAYLOAD, "GROUND_TRUTH: payload too large");
@@ -661,6 +682,8 @@ bool decode_profile_data(const ProtoFrame& f, MsgProfileData* m);
 size_t encode_profile_start(const MsgProfileStart& m, uint16_t seq, uint8_t flags, uint8_t* out,
                             size_t cap);
 bool decode_profile_start(const ProtoFrame& f, MsgProfileStart* m);
+size_t encode_set_sync(const MsgSetSync& m, uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
+bool decode_set_sync(const ProtoFrame& f, MsgSetSync* m);
 size_t encode_hello_reply(const MsgHelloReply& m, uint16_t seq, uint8_t flags, uint8_t* out,
                           size_t cap);
 bool decode_hello_reply(const ProtoFrame& f, MsgHelloReply* m);

@@ -10,7 +10,7 @@
 
 namespace {
 
-// MSG_HELLO .. MSG_PROFILE_START
+// MSG_HELLO .. MSG_SET_SYNC
 const uint8_t PL_RUN_0[] PROTO_ROM = {
     PL_HELLO,
     PL_HEARTBEAT,
@@ -26,8 +26,9 @@ const uint8_t PL_RUN_0[] PROTO_ROM = {
     PL_PROFILE_BEGIN,
     PL_PROFILE_DATA,
     PL_PROFILE_START,
+    PL_SET_SYNC,
 };
-static_assert(sizeof PL_RUN_0 == MSG_PROFILE_START - MSG_HELLO + 1, "run 0");
+static_assert(sizeof PL_RUN_0 == MSG_SET_SYNC - MSG_HELLO + 1, "run 0");
 
 // MSG_HELLO_REPLY .. MSG_EVENT
 const uint8_t PL_RUN_1[] PROTO_ROM = {
@@ -42,7 +43,7 @@ static_assert(sizeof PL_RUN_1 == MSG_EVENT - MSG_HELLO_REPLY + 1, "run 1");
 }  // namespace
 
 int proto_payload_size(uint8_t type) {
-    if (type >= MSG_HELLO && type <= MSG_PROFILE_START) {
+    if (type >= MSG_HELLO && type <= MSG_SET_SYNC) {
         return PROTO_ROM_BYTE(&PL_RUN_0[type - MSG_HELLO]);
     }
     if (type >= MSG_HELLO_REPLY && type <= MSG_EVENT) {
@@ -192,6 +193,16 @@ size_t encode_profile_start(const MsgProfileStart& m, uint16_t seq, uint8_t flag
     return proto_finish_frame(MSG_PROFILE_START, seq, flags, PL_PROFILE_START, out);
 }
 
+size_t encode_set_sync(const MsgSetSync& m, uint16_t seq, uint8_t flags, uint8_t* out, size_t cap) {
+    uint8_t* p = proto_payload_area(PL_SET_SYNC, out, cap);
+    if (p == 0) {
+        return 0;
+    }
+    proto_put_u8(p + OFF_SET_SYNC_ENABLE, m.enable);
+    proto_put_u16(p + OFF_SET_SYNC_SEED, m.seed);
+    return proto_finish_frame(MSG_SET_SYNC, seq, flags, PL_SET_SYNC, out);
+}
+
 size_t encode_hello_reply(const MsgHelloReply& m, uint16_t seq, uint8_t flags, uint8_t* out,
                           size_t cap) {
     uint8_t* p = proto_payload_area(PL_HELLO_REPLY, out, cap);
@@ -297,7 +308,7 @@ size_t encode_ground_truth(const MsgGroundTruth& m, uint16_t seq, uint8_t flags,
     proto_put_f32(p + OFF_GROUND_TRUTH_PHI0_RAD, m.phi0_rad);
     proto_put_f32(p + OFF_GROUND_TRUTH_PHI1_RAD, m.phi1_rad);
     proto_put_u8(p + OFF_GROUND_TRUTH_CONTACT, m.contact);
-    proto_put_u8(p + OFF_GROUND_TRUTH_RESERVED, m.reserved);
+    proto_put_u8(p + OFF_GROUND_TRUTH_SYNC_LED, m.sync_led);
     proto_put_u16(p + OFF_GROUND_TRUTH_RESERVED2, m.reserved2);
     return proto_finish_frame(MSG_GROUND_TRUTH, seq, flags, PL_GROUND_TRUTH, out);
 }
@@ -417,6 +428,16 @@ bool decode_profile_start(const ProtoFrame& f, MsgProfileStart* m) {
     return true;
 }
 
+bool decode_set_sync(const ProtoFrame& f, MsgSetSync* m) {
+    const uint8_t* p = proto_payload_of(f, MSG_SET_SYNC, PL_SET_SYNC);
+    if (p == 0 || m == 0) {
+        return false;
+    }
+    m->enable = proto_get_u8(p + OFF_SET_SYNC_ENABLE);
+    m->seed = proto_get_u16(p + OFF_SET_SYNC_SEED);
+    return true;
+}
+
 bool decode_hello_reply(const ProtoFrame& f, MsgHelloReply* m) {
     const uint8_t* p = proto_payload_of(f, MSG_HELLO_REPLY, PL_HELLO_REPLY);
     if (p == 0 || m == 0) {
@@ -519,7 +540,7 @@ bool decode_ground_truth(const ProtoFrame& f, MsgGroundTruth* m) {
     m->phi0_rad = proto_get_f32(p + OFF_GROUND_TRUTH_PHI0_RAD);
     m->phi1_rad = proto_get_f32(p + OFF_GROUND_TRUTH_PHI1_RAD);
     m->contact = proto_get_u8(p + OFF_GROUND_TRUTH_CONTACT);
-    m->reserved = proto_get_u8(p + OFF_GROUND_TRUTH_RESERVED);
+    m->sync_led = proto_get_u8(p + OFF_GROUND_TRUTH_SYNC_LED);
     m->reserved2 = proto_get_u16(p + OFF_GROUND_TRUTH_RESERVED2);
     return true;
 }

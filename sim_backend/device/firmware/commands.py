@@ -20,6 +20,7 @@ from .protocol_defs import (
     CAP_CLOSED_LOOP_SPEED,
     CAP_HW_WATCHDOG,
     CAP_RT_ESTOP,
+    CAP_SYNC_OUTPUT,
     CAP_TIME_PROFILES,
     E_BAD_WHEEL,
     E_ESTOP_ACTIVE,
@@ -41,9 +42,15 @@ if TYPE_CHECKING:
     from .device import Device
 
 CAPABILITIES_FW = (
-    CAP_CLOSED_LOOP_SPEED | CAP_TIME_PROFILES | CAP_ANGLE_PROFILES | CAP_HW_WATCHDOG | CAP_RT_ESTOP
+    CAP_CLOSED_LOOP_SPEED
+    | CAP_TIME_PROFILES
+    | CAP_ANGLE_PROFILES
+    | CAP_HW_WATCHDOG
+    | CAP_RT_ESTOP
+    | CAP_SYNC_OUTPUT
 )
-"""What the sketch reports: closed loop, time and angle profiles, MCU watchdog, real-time ESTOP."""
+"""What the sketch reports: closed loop, time and angle profiles, MCU watchdog, real-time ESTOP,
+the sync output."""
 
 Result = tuple[bool, int, int]
 """``Result``: (nack, error, ACK.value or NACK.detail)."""
@@ -158,6 +165,16 @@ def _profile_start(d: Device, m: p.ProfileStart, now: int) -> Result:
     return _OK
 
 
+def _set_sync(d: Device, m: p.SetSync) -> Result:
+    if m.enable > 1:
+        return _fail(E_OUT_OF_RANGE, 0)
+    if m.enable:
+        d.sync.enable(m.seed)
+    else:
+        d.sync.disable()
+    return _OK
+
+
 def _execute(d: Device, f: p.Frame, now: int, raw: tuple[int, int]) -> Result:
     """``execute``: dispatch on the type (the payload's class, for the typed ones)."""
     t = f.type
@@ -191,6 +208,8 @@ def _execute(d: Device, f: p.Frame, now: int, raw: tuple[int, int]) -> Result:
         return _profile_data(d, m)
     if isinstance(m, p.ProfileStart):
         return _profile_start(d, m, now)
+    if isinstance(m, p.SetSync):
+        return _set_sync(d, m)
     return _fail(E_UNKNOWN_TYPE)  # a valid frame of a type that is not a host command
 
 

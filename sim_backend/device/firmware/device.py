@@ -30,9 +30,11 @@ from .protocol_defs import (
     TF_RX_ERROR,
     TF_SATURATED0,
     TF_SATURATED1,
+    TF_SYNC_LED,
 )
 from .report import Reporter, TxPort
 from .safety import EstopLatch, HostWatchdog
+from .sync import SyncOutput
 
 CAPABILITIES_FW = commands.CAPABILITIES_FW
 
@@ -77,6 +79,7 @@ class Device:
         self.estop = EstopLatch()
         self.sched = TickScheduler()
         self.out = Reporter(port)
+        self.sync = SyncOutput()
         # AnswerMemory: (seq, type, nack, error, value) of the last answered command
         self.last: tuple[int, int, bool, int, int] | None = None
         self.tel_seq = 0
@@ -112,7 +115,11 @@ class Device:
             self.motion.idle_all(self.out.events, now_us)
 
     def tick(self, t_us: int, raw: tuple[int, int], link: LinkStats) -> None:
-        """``device_tick``: one control tick at ``t_us`` with the raw counts read at its start."""
+        """``device_tick``: one control tick at ``t_us`` with the raw counts read at its start.
+
+        The sketch has written :attr:`sync` ``.out`` to the sync output's pin just before.
+        """
+        self.sync.tick(t_us, self.out.events)  # first: the edge the pin write just made
         self.service_estop(t_us)
         if self.host_wd.check(t_us):
             self.out.events.push(t_us, EV_HOST_TIMEOUT, 0, 0)
@@ -148,6 +155,8 @@ class Device:
             flags |= TF_SATURATED0
         if w1.saturated():
             flags |= TF_SATURATED1
+        if self.sync.pin:
+            flags |= TF_SYNC_LED
         m = p.Telemetry(
             t_us & 0xFFFF_FFFF, self.tel_seq, self.count[0], self.count[1], w0.est.w(),
             w1.est.w(), w0.speed_setpoint(), w1.speed_setpoint(), duty_q15(w0.duty_out),

@@ -6,8 +6,8 @@ it mirrors.
 """
 
 # Limits
-PROTOCOL_VERSION = 1  # HELLO.protocol_version of this table.
-SCHEMA_HASH = 0xF61D0E11  # CRC-32 of the schema text (section 7).
+PROTOCOL_VERSION = 2  # HELLO.protocol_version of this table.
+SCHEMA_HASH = 0x428E57A1  # CRC-32 of the schema text (section 7).
 PROTO_HEADER_SIZE = 4  # type, flags, seq (u16)
 PROTO_CRC_SIZE = 2  # CRC-16, little-endian
 PROTO_MIN_RAW = 6  # header + CRC, empty payload
@@ -18,6 +18,9 @@ PROTO_MAX_FRAME = 64  # on the wire, delimiter included
 PROFILE_DATA_POINTS = 6  # point slots per PROFILE_DATA
 WATCHDOG_MIN_MS = 50  # SET_WATCHDOG's lower bound
 WATCHDOG_MAX_MS = 10000  # SET_WATCHDOG's upper bound
+SYNC_MIN_TICKS = 50  # shortest sync interval, ticks
+SYNC_SPAN_MASK = 127  # sync interval: min + (x & mask)
+SYNC_BOOT_STATE = 0xACE1  # sync generator after boot
 
 # Message types (header byte 0).
 MSG_HELLO = 0x01
@@ -34,6 +37,7 @@ MSG_SET_WATCHDOG = 0x0B
 MSG_PROFILE_BEGIN = 0x0C
 MSG_PROFILE_DATA = 0x0D
 MSG_PROFILE_START = 0x0E
+MSG_SET_SYNC = 0x0F
 MSG_HELLO_REPLY = 0x40
 MSG_ACK = 0x41
 MSG_NACK = 0x42
@@ -65,6 +69,7 @@ TF_RX_ERROR = 0x0010
 TF_MCU_WATCHDOG_RESET = 0x0020
 TF_SATURATED0 = 0x0040
 TF_SATURATED1 = 0x0080
+TF_SYNC_LED = 0x0100
 
 # TELEMETRY.mode0 / mode1.
 MODE_IDLE = 0
@@ -79,6 +84,7 @@ EV_ESTOP = 3
 EV_ESTOP_CLEARED = 4
 EV_PROFILE_DONE = 5
 EV_PROFILE_ABORTED = 6
+EV_SYNC_EDGE = 7
 
 # HELLO_REPLY.board ids.
 BOARD_UNO = 1
@@ -92,6 +98,7 @@ CAP_ANGLE_PROFILES = 0x00000004
 CAP_GROUND_TRUTH = 0x00000008
 CAP_HW_WATCHDOG = 0x00000010
 CAP_RT_ESTOP = 0x00000020
+CAP_SYNC_OUTPUT = 0x00000040
 
 # Wheel mask bits (mask fields).
 MASK_WHEEL0 = 0x01
@@ -123,6 +130,7 @@ PL_SET_WATCHDOG = 2
 PL_PROFILE_BEGIN = 8
 PL_PROFILE_DATA = 52
 PL_PROFILE_START = 1
+PL_SET_SYNC = 3
 PL_HELLO_REPLY = 30
 PL_ACK = 8
 PL_NACK = 8

@@ -11,3 +11,10 @@ WATCHDOG_MIN_MS = 50
 """Shortest host-watchdog timeout ``SET_WATCHDOG`` accepts."""
 WATCHDOG_MAX_MS = 10_000
 """Longest host-watchdog timeout ``SET_WATCHDOG`` accepts."""
+
+SYNC_MIN_TICKS = 50
+"""Shortest interval between two sync-output edges, control ticks (spec §3.1)."""
+SYNC_SPAN_MASK = 127
+"""The interval is ``SYNC_MIN_TICKS + (x & SYNC_SPAN_MASK)`` for the generator's next state x."""
+SYNC_BOOT_STATE = 0xACE1
+"""The sync generator's state after boot."""

@@ -1,4 +1,4 @@
-"""Message types of the wire protocol v1: one typed class per message of ``docs/protocol.md`` §4.
+"""Message types of the wire protocol v2: one typed class per message of ``docs/protocol.md`` §4.
 
 Each message is a :class:`typing.NamedTuple` whose fields carry their wire type in an
 ``Annotated`` tag (``U8``, ``F32``, ...). That one declaration is the single source of the payload
@@ -120,6 +120,7 @@ class MsgType(IntEnum):
     PROFILE_BEGIN = 0x0C
     PROFILE_DATA = 0x0D
     PROFILE_START = 0x0E
+    SET_SYNC = 0x0F
     HELLO_REPLY = 0x40
     ACK = 0x41
     NACK = 0x42
@@ -160,6 +161,7 @@ class TelemetryFlag(IntFlag):
     MCU_WATCHDOG_RESET = 1 << 5
     SATURATED0 = 1 << 6
     SATURATED1 = 1 << 7
+    SYNC_LED = 1 << 8
 
 
 class WheelMode(IntEnum):
@@ -180,6 +182,7 @@ class EventCode(IntEnum):
     ESTOP_CLEARED = 4
     PROFILE_DONE = 5
     PROFILE_ABORTED = 6
+    SYNC_EDGE = 7
 
 
 class Board(IntEnum):
@@ -199,6 +202,7 @@ class Capability(IntFlag):
     GROUND_TRUTH = 1 << 3
     HW_WATCHDOG = 1 << 4
     RT_ESTOP = 1 << 5
+    SYNC_OUTPUT = 1 << 6
 
 
 class WheelMask(IntFlag):
@@ -323,6 +327,13 @@ class ProfileStart(NamedTuple):
     mask: U8
 
 
+class SetSync(NamedTuple):
+    """Starts (``enable`` 1) or stops (0) the sync output; ``seed`` 0 keeps the generator."""
+
+    enable: U8
+    seed: U16
+
+
 # ---------------------------------------------------------------------------------------------
 # Device to host
 
@@ -416,7 +427,7 @@ class GroundTruth(NamedTuple):
     phi0_rad: F32
     phi1_rad: F32
     contact: U8
-    reserved: U8
+    sync_led: U8
     reserved2: U16
 
 
@@ -435,6 +446,7 @@ Message = (
     | ProfileBegin
     | ProfileData
     | ProfileStart
+    | SetSync
     | HelloReply
     | Ack
     | Nack
@@ -442,7 +454,7 @@ Message = (
     | Event
     | GroundTruth
 )
-"""Any message of protocol version 1."""
+"""Any message of protocol version 2."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -600,6 +612,7 @@ MESSAGES: tuple[MessageSpec, ...] = tuple(
         (MsgType.PROFILE_BEGIN, ProfileBegin),
         (MsgType.PROFILE_DATA, ProfileData),
         (MsgType.PROFILE_START, ProfileStart),
+        (MsgType.SET_SYNC, SetSync),
         (MsgType.HELLO_REPLY, HelloReply),
         (MsgType.ACK, Ack),
         (MsgType.NACK, Nack),

@@ -14,8 +14,8 @@ from collections.abc import Iterable
 
 from eccbridge.protocol.messages import MESSAGES
 
-PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xF61D0E11
+PROTOCOL_VERSION = 2
+SCHEMA_HASH = 0x428E57A1
 
 
 def schema_line(type_id: int, name: str, fields: Iterable[tuple[str, str]]) -> str:

@@ -97,6 +97,9 @@ LIMITS: tuple[Limit, ...] = (
     Limit("PROFILE_DATA_POINTS", PROFILE_DATA_POINTS, "u8", "point slots per PROFILE_DATA"),
     Limit("WATCHDOG_MIN_MS", limits.WATCHDOG_MIN_MS, "u16", "SET_WATCHDOG's lower bound"),
     Limit("WATCHDOG_MAX_MS", limits.WATCHDOG_MAX_MS, "u16", "SET_WATCHDOG's upper bound"),
+    Limit("SYNC_MIN_TICKS", limits.SYNC_MIN_TICKS, "u8", "shortest sync interval, ticks"),
+    Limit("SYNC_SPAN_MASK", limits.SYNC_SPAN_MASK, "u8", "sync interval: min + (x & mask)"),
+    Limit("SYNC_BOOT_STATE", limits.SYNC_BOOT_STATE, "u16", "sync generator after boot", 4),
 )
 
 

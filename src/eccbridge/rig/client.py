@@ -235,6 +235,7 @@ class Rig:
         self._pid: dict[int, p.SetPid] = {}
         self._telemetry_cmd: p.SetTelemetry | None = None
         self._watchdog_cmd: p.SetWatchdog | None = None
+        self._sync_cmd: p.SetSync | None = None
 
         self._waiters: list[_Waiter] = []
         self._port = opener()
@@ -673,6 +674,8 @@ class Rig:
         elif isinstance(msg, p.SetWatchdog):
             self._watchdog_cmd = msg
             self._hb_interval_s = max(0.01, msg.timeout_ms / 1000.0 / 5.0)
+        elif isinstance(msg, p.SetSync):
+            self._sync_cmd = msg if msg.enable else None
 
     # convenience commands ---------------------------------------------------------------
 
@@ -725,6 +728,21 @@ class Rig:
     def set_watchdog(self, timeout_ms: int) -> None:
         """The device's host-watchdog timeout (50..10000 ms); heartbeats follow it."""
         self.command(p.SetWatchdog(timeout_ms))
+
+    def set_sync(self, enabled: bool, seed: int = 0) -> None:
+        """Start or stop the device's sync output, the LED a camera films (docs/protocol.md 3.1).
+
+        Each edge then arrives as ``EVENT(SYNC_EDGE)`` (an event listener sees them) with its
+        device time, and ``TELEMETRY.flags`` carries ``SYNC_LED``. ``seed`` (1..65535) fixes the
+        pattern, so that :func:`eccbridge.protocol.sync.sync_intervals` can fill in a lost edge;
+        0 keeps the device's generator where it is. Raises :class:`UsageError` for a device
+        without the capability or a seed out of range.
+        """
+        if not 0 <= seed <= 0xFFFF:
+            raise UsageError(f"sync seed must be 0..65535, not {seed}")
+        if self.info is not None and not self.info.has(p.Capability.SYNC_OUTPUT):
+            raise UsageError(f"{self.port_name}: the device has no sync output")
+        self.command(p.SetSync(int(enabled), seed))
 
     def wait_event(self, code: int, timeout_s: float, wheel: int | None = None) -> p.Event | None:
         """The next EVENT with ``code`` (and ``wheel``) within ``timeout_s`` rig seconds."""
@@ -1046,6 +1064,8 @@ class Rig:
             msgs.append(cls(1 << wheel, *values))
         if self._telemetry_cmd is not None:
             msgs.append(self._telemetry_cmd)
+        if self._sync_cmd is not None:
+            msgs.append(self._sync_cmd)
         for msg in msgs:
             self._exchange(msg)
 
