@@ -16,6 +16,7 @@ LOGIC = [
     *(SKETCH / f"{name}.cpp" for name in ("control", "profile", "motion", "report", "device")),
     SKETCH / "commands.cpp",
     SKETCH / "sync.cpp",
+    SKETCH / "settings.cpp",
     *CODEC,
 ]
 """Everything the host can build of the sketch: the logic and the codec."""

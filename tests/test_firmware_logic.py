@@ -73,6 +73,7 @@ GROUPS = {
     "quadrature": "x4 quadrature decoding table",
     "codec": "byte-wise CRC, payload-size tables and the interrupt's ESTOP check vs references",
     "sync": "sync output: pattern from the seed, edges numbered and timed, on/off, flag",
+    "settings": "settings record: defaults, checks, store, reboot, corrupt, migration, in force",
 }
 
 

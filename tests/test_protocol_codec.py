@@ -29,6 +29,8 @@ def field_strategy(ftype: str) -> st.SearchStrategy[Any]:
         return f32s
     if ftype == p.messages.POINTS_FTYPE:
         return st.tuples(*[st.tuples(f32s, f32s)] * 6)
+    if ftype == f"u8[{p.NAME_BYTES}]":
+        return st.binary(min_size=p.NAME_BYTES, max_size=p.NAME_BYTES)
     lo, hi = INT_RANGES[ftype]
     return st.integers(lo, hi)
 
@@ -60,7 +62,7 @@ def test_every_type_of_the_spec_has_a_class() -> None:
     assert {s.type.value: s.size for s in p.MESSAGES} == PAYLOAD_SIZES
     assert [s.type for s in p.MESSAGES] == sorted(p.MsgType)
     assert all(p.wire_size(s.size) <= p.MAX_FRAME for s in p.MESSAGES)
-    assert max(p.wire_size(s.size) for s in p.MESSAGES) == 60
+    assert max(p.wire_size(s.size) for s in p.MESSAGES) == p.MAX_FRAME == 64
 
 
 @settings(max_examples=400, deadline=None)

@@ -15,6 +15,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from golden_vectors import message_from_json, scalar_values
 from protocol_reference import PAYLOAD_SIZES, ref_decode_stream, ref_frame
 from sketch_sources import CODEC, SKETCH
 from toolcheck import require_tool
@@ -60,14 +61,8 @@ def value_token(code: str, value: float) -> str:
 def vector_lines() -> str:
     lines = []
     for v in VECTORS:
-        spec = p.spec_of(v["type"])
-        fields = dict(v["fields"])
-        if "points" in fields:
-            fields["points"] = tuple(tuple(pt) for pt in fields["points"])
-        flat = spec.flatten(spec.cls(**fields))
-        codes = spec.struct.format.lstrip("<")
-        assert len(codes) == len(flat)
-        tokens = [value_token(c, x) for c, x in zip(codes, flat, strict=True)]
+        values = scalar_values(message_from_json(v["type"], v["fields"]))
+        tokens = [value_token("f" if wtype == "f32" else "i", x) for wtype, x in values]
         head = (
             f"V {v['name']} {v['type_id']} {v['seq']} {v['flags']} {v['frame_hex']} {len(tokens)}"
         )

@@ -17,7 +17,7 @@ from eccbridge import protocol as p
 
 DOC = (Path(__file__).parents[1] / "docs" / "protocol.md").read_text()
 SIZES = {"u8": 1, "i8": 1, "u16": 2, "i16": 2, "u32": 4, "i32": 4, "f32": 4}
-FIELD = re.compile(r"(\d+): (?:(\w+) `(\w+)`|(\d+) x \(([^)]*)\) as `(\w+)`)")
+FIELD = re.compile(r"(\d+): (?:(\w+) `(\w+)`|(\d+) x \(([^)]*)\) as `(\w+)`|(\d+) x (\w+) `(\w+)`)")
 ROW = re.compile(r"^\| (0x[0-9A-F]{2}) \| `(\w+)` \| (.*?) \| (\d+) \|$", re.MULTILINE)
 
 
@@ -33,6 +33,9 @@ def doc_messages() -> list[tuple[int, str, list[tuple[str, str]]]]:
                 if m[2]:
                     fields.append((m[3], m[2]))
                     offset += SIZES[m[2]]
+                elif m[7]:  # an array of a scalar type: "12 x u8 `name`"
+                    fields.append((m[9], f"{m[8]}[{m[7]}]"))
+                    offset += int(m[7]) * SIZES[m[8]]
                 else:
                     members = re.findall(r"(\w+) `(\w+)`", m[5])
                     element = ",".join(f"{fname}:{ftype}" for ftype, fname in members)
@@ -152,4 +155,7 @@ def test_size_limits_match_the_doc() -> None:
     assert (p.MAX_PAYLOAD, p.MAX_RAW, p.MAX_FRAME) == (56, 62, 64)
     assert re.search(r"largest frame on the\s+wire, delimiter included, is \*\*64 bytes", DOC)
     assert re.search(r"a payload is at most 56 bytes", DOC)
-    assert max(s.size for s in p.MESSAGES) == 52 <= p.MAX_PAYLOAD
+    largest = max(p.MESSAGES, key=lambda s: s.size)
+    assert largest.size == p.MAX_PAYLOAD and f"the largest of this version, `{largest.name}`" in DOC
+    to_device = max((s for s in p.MESSAGES if s.type < 0x40), key=lambda s: s.size)
+    assert f"the largest host-to-device one, `{to_device.name}`, {to_device.size}" in DOC

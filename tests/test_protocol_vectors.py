@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from golden_vectors import message_from_json
 from protocol_reference import PAYLOAD_SIZES, ref_cobs_encode, ref_frame
 
 from eccbridge import protocol as p
@@ -20,11 +21,7 @@ BY_NAME = {v["name"]: v for v in VECTORS}
 
 
 def message_from_fields(vector: dict[str, Any]) -> p.Message:
-    spec = p.spec_of(vector["type"])
-    fields = dict(vector["fields"])
-    if "points" in fields:
-        fields["points"] = tuple(tuple(pt) for pt in fields["points"])
-    msg: p.Message = spec.cls(**fields)
+    msg: p.Message = message_from_json(vector["type"], vector["fields"])
     return msg
 
 
@@ -37,6 +34,8 @@ def same_value(a: Any, b: Any) -> bool:
     """Equal, floats compared by their binary32 bits (so -0.0 differs from 0.0)."""
     if isinstance(a, float) or isinstance(b, float):
         return isinstance(a, float) and isinstance(b, float) and f32_bits(a) == f32_bits(b)
+    if isinstance(a, bytes | bytearray):
+        a = list(a)
     if isinstance(a, (tuple, list)):
         return len(a) == len(b) and all(same_value(x, y) for x, y in zip(a, b, strict=True))
     return bool(a == b)
@@ -64,9 +63,11 @@ def test_vectors_cover_the_spec() -> None:
     assert {v["type_id"] for v in VECTORS} == set(PAYLOAD_SIZES)
     frames = [bytes.fromhex(v["frame_hex"]) for v in VECTORS]
     raws = [bytes.fromhex(v["raw_hex"]) for v in VECTORS]
-    assert max(len(f) for f in frames) == 60
-    longest = {v["type"] for v, f in zip(VECTORS, frames, strict=True) if len(f) == 60}
-    assert {"PROFILE_DATA", "GROUND_TRUTH"} <= longest
+    assert max(len(f) for f in frames) == p.MAX_FRAME  # the largest frame is in the vectors
+    longest = {v["type"] for v, f in zip(VECTORS, frames, strict=True) if len(f) == p.MAX_FRAME}
+    assert longest == {"SETTINGS"}
+    sizes = {v["type"]: len(f) for v, f in zip(VECTORS, frames, strict=True)}
+    assert sizes["SET_SETTINGS"] == 62 and sizes["PROFILE_DATA"] == sizes["GROUND_TRUTH"] == 60
     assert any(r[4:-2] and r[4:-2].count(0) == len(r[4:-2]) for r in raws), "all-zero payload"
     assert any(0 not in r for r in raws), "a frame that is a single COBS block"
     assert any(b"\x01\x01\x01" in f for f in frames), "runs of empty COBS blocks"
@@ -106,7 +107,8 @@ def raw_frame(raw: bytes) -> bytes:
 # Payloads written out by hand from the spec's tables (little-endian, IEEE 754 binary32), not
 # from any codec: 0.5 = 0x3F000000, -0.25 = 0xBE800000, 0.75 = 0x3F400000, 1000 = 0x03E8.
 HAND_PAYLOADS = {
-    "hello": "0200" + "a1578e42",
+    "hello": "0200" + "3ebc2422",
+    "event_settings_saved": "a0252600" + "08" + "00" + "0000",
     "set_sync": "01" + "efbe",
     "event_sync_edge": "505ba603" + "07" + "00" + "ffff",
     "set_duty": "03" + "0000003f" + "000080be",

@@ -194,7 +194,7 @@ class FakeDevice:
                 if frame.type == p.MsgType.HELLO and self.answer:
                     reply = p.HelloReply(
                         frame.seq, self.version, self.schema, 9, 9, 9, 3, 2, 24, 1920,
-                        1000, 100, 500, 115200, 0,
+                        1000, 100, 500, 115200, 0, 0,
                     )  # fmt: skip
                     self._out += p.encode(reply, 1)
                 elif frame.type != p.MsgType.HELLO:

@@ -23,6 +23,7 @@ from toolcheck import require_tool
 from eccbridge import protocol as p
 from sim_backend.device import firmware as fw
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.eeprom import Eeprom
 from sim_backend.device.firmware import control
 from sim_backend.faults import FaultConfig
 from sim_backend.transports.link import SimLink
@@ -44,10 +45,11 @@ def replay_bin(tmp_path_factory: pytest.TempPathFactory) -> Path:
 class Session:
     """A lockstep link to a traced virtual device that identifies as the firmware would."""
 
-    def __init__(self, faults: FaultConfig | None = None) -> None:
+    def __init__(self, faults: FaultConfig | None = None, eeprom: Eeprom | None = None) -> None:
         def factory() -> VirtualDevice:
             dev = VirtualDevice(
-                config=DeviceConfig(trace=True, rx_drain_ms=faults.rx_drain_ms if faults else 0.0)
+                config=DeviceConfig(trace=True, rx_drain_ms=faults.rx_drain_ms if faults else 0.0),
+                eeprom=eeprom,
             )
             # HELLO_REPLY as the sketch's (the board id and capabilities are the simulator's own)
             dev.fw.board = 1
@@ -165,6 +167,38 @@ def script(s: Session) -> None:
     s.run(50)
 
 
+RIG = p.SetSettings(
+    1500, 0, 1, 0, 1, 400, 50, 0.12, 1.4, 0.001, 0.05, 0.09, 0.8, 0.0, 0.06, b"replay rig"
+)
+"""A record unlike the defaults: another encoder, wheel 1 wired backwards (both ways), gains."""
+
+
+def settings_script(s: Session) -> None:
+    """Settings: refused and accepted records, the background write, control on new settings."""
+    s.raw(b"\0")
+    s.send(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH))
+    s.send(p.SetTelemetry(100, 0))
+    s.run(5)
+    s.send(p.GetSettings())
+    s.run(5)
+    s.send(RIG._replace(watchdog_ms=20))  # refused: field 5
+    s.run(5)
+    s.send(RIG._replace(name=b"bad\x01name"))  # refused: field 15
+    s.run(5)
+    s.send(p.SetSpeed(3, 8.0, 6.0))
+    s.run(200)
+    s.send(RIG)  # stops the wheels, in force at once, stored over the next ~230 ms
+    s.run(5)
+    s.send(p.SetSpeed(3, 8.0, 6.0))  # on 1500 counts per turn, wheel 1 reversed
+    s.run(600)
+    s.send(p.GetSettings())
+    s.run(5)
+    s.send(p.ResetSettings())
+    s.run(300)
+    s.send(RIG)
+    s.run(300)  # stored again: what the reboot test starts from
+
+
 def replay(replay_bin: Path, trace: list[tuple[object, ...]]) -> list[str]:
     lines = []
     for entry in trace:
@@ -173,8 +207,8 @@ def replay(replay_bin: Path, trace: list[tuple[object, ...]]) -> list[str]:
         args = [str(op)]
         for value in inputs:
             args.append(value.hex() or "-" if isinstance(value, bytes) else str(value))
-        if op == "T":
-            args = args[:-2]  # the duties are outputs
+        if op in ("T", "S"):
+            args = args[:-2]  # outputs: the duties of T, the EEPROM byte written by S
         lines.append(" ".join(args) + " | " + " ".join(map(str, (len(spaces), *spaces))))
     result = subprocess.run(
         [str(replay_bin)], input="\n".join(lines) + "\n", capture_output=True, text=True,
@@ -190,7 +224,7 @@ def expected(trace: list[tuple[object, ...]]) -> list[str]:
         op, *inputs, _spaces, out = entry
         assert isinstance(out, bytes)
         line = f"{op} {out.hex() or '-'}"
-        if op == "T":
+        if op in ("T", "S"):
             line += f" {inputs[-2]} {inputs[-1]}"
         lines.append(line)
     return lines
@@ -224,9 +258,50 @@ def test_session_matches_the_firmware_bit_for_bit(replay_bin: Path) -> None:
     assert max(abs(t.w0_rad_s) for t in tel) > 8.0  # the physics turned the wheel
     nacks = {f.msg.error for f in s.frames if isinstance(f.msg, p.Nack)}
     assert nacks >= {1, 3, 4, 5, 6, 7, 8, 9}
+
     trace = s.device.trace
     assert trace is not None and len(trace) > 10_000
     compare(replay_bin, s)
+
+
+def test_settings_session_matches_the_firmware(replay_bin: Path) -> None:
+    s = Session()
+    settings_script(s)
+    assert sum(isinstance(f.msg, p.Event) and f.msg.event == p.EventCode.SETTINGS_SAVED
+               for f in s.frames) == 3  # fmt: skip
+    got = [f.msg for f in s.frames if isinstance(f.msg, p.Settings)]
+    assert len(got) == 2 and got[1].record() == p.decode(p.encode(RIG, 0)).msg  # f32 on the wire
+    refused = [f.msg.detail for f in s.frames if isinstance(f.msg, p.Nack)]
+    assert refused == [5, 15]
+    tel = [f.msg for f in s.frames if isinstance(f.msg, p.Telemetry)]
+    # Wheel 1 reversed both ways: the setpoint is met with the motor driven backwards.
+    assert any(abs(t.w1_rad_s - 6.0) < 1.0 and t.sp1_rad_s == 6.0 for t in tel)
+    compare(replay_bin, s)
+
+
+def test_boot_from_stored_settings_matches_the_firmware(replay_bin: Path) -> None:
+    """A device booting from an EEPROM with a record, telemetry at its boot rate, then corrupt."""
+    eeprom = Eeprom()
+    first = Session(eeprom=eeprom)
+    first.raw(b"\0")
+    first.send(RIG)
+    first.run(300)
+    assert eeprom.data[0] == 1 and eeprom.writes > 40
+    s = Session(eeprom=eeprom)  # the same EEPROM, a new device: the rig's settings at boot
+    s.send(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH))
+    s.send(p.SetDuty(3, 0.6, 0.6))
+    s.run(400)
+    hello = next(f.msg for f in s.frames if isinstance(f.msg, p.HelloReply))
+    assert (hello.settings, hello.counts_per_rev, hello.watchdog_ms) == (0, 1500, 400)
+    assert sum(isinstance(f.msg, p.Telemetry) for f in s.frames) >= 15  # 50 Hz without asking
+    compare(replay_bin, s)
+    eeprom.data[10] ^= 0xFF  # a damaged record: the defaults, and the handshake says so
+    c = Session(eeprom=eeprom)
+    c.send(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH))
+    c.run(20)
+    hello = next(f.msg for f in c.frames if isinstance(f.msg, p.HelloReply))
+    assert (hello.settings, hello.counts_per_rev) == (p.SettingsStatus.CORRUPT, fw.ENCODER_CPR)
+    compare(replay_bin, c)
 
 
 def test_stalled_receive_ring_matches_the_firmware(replay_bin: Path) -> None:
@@ -250,7 +325,13 @@ def test_stalled_receive_ring_matches_the_firmware(replay_bin: Path) -> None:
 
 def test_the_replay_catches_a_wrong_port(replay_bin: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A one-ulp change in the port's speed scale must show up: the comparison can fail."""
-    monkeypatch.setattr(control, "SPEED_SCALE", math.nextafter(control.SPEED_SCALE, 1.0))
+    exact = control.CountScale.set
+
+    def one_ulp_off(self: control.CountScale, counts_per_rev: int) -> None:
+        exact(self, counts_per_rev)
+        self.speed_scale = math.nextafter(self.speed_scale, 1.0)
+
+    monkeypatch.setattr(control.CountScale, "set", one_ulp_off)
     s = Session()
     s.raw(b"\0")
     s.send(p.SetTelemetry(100, 0))

@@ -6,7 +6,7 @@ BUILD_DIR ?= build
 CXX ?= g++
 CXXFLAGS ?= -std=c++11 -O1 -g -Wall -Wextra -Werror -Wshadow
 LOGIC := control.cpp profile.cpp motion.cpp report.cpp device.cpp commands.cpp sync.cpp \
-  protocol.cpp protocol_messages.cpp
+  settings.cpp protocol.cpp protocol_messages.cpp
 TESTS := $(wildcard test_*.cpp) support.cpp
 
 $(BUILD_DIR)/host_tests: $(addprefix $(SKETCH)/,$(LOGIC)) $(TESTS) $(wildcard *.h $(SKETCH)/*.h)

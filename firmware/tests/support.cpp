@@ -1,10 +1,24 @@
 // Host stand-ins and helpers (see support.h).
 #include "support.h"
 
+#include <string.h>
+
 #include "check.h"
 
 std::vector<uint8_t> g_tx;
 uint16_t g_tx_room = 1000;
+
+const uint8_t* blank_eeprom() {
+    static uint8_t image[SETTINGS_IMAGE_SIZE];
+    memset(image, 0xFF, sizeof image);
+    return image;
+}
+
+const CountScale& default_scale() {
+    static CountScale s;
+    s.set(ECCB_ENCODER_CPR);
+    return s;
+}
 
 uint16_t serial_tx_space() { return g_tx_room; }
 void serial_write(const uint8_t* data, uint8_t n) { g_tx.insert(g_tx.end(), data, data + n); }
@@ -22,10 +36,23 @@ std::vector<ProtoFrame> take_frames() {
     return out;
 }
 
-Bench::Bench() {
+void init_motion(Motion* mo, const int32_t raw[2]) {
+    mo->init(raw);
+    SettingsRecord r;
+    settings_defaults(&r);
+    mo->set_counts_per_rev(r.counts_per_rev);
+    PidGains g;
+    memcpy(&g, &r.kp0, sizeof g);
+    mo->set_gains(0, g);
+    mo->set_gains(1, g);
+}
+
+Bench::Bench() : Bench(blank_eeprom()) {}
+
+Bench::Bench(const uint8_t* eeprom) {
     g_tx.clear();
     g_tx_room = 1000;
-    device_init(&d, now, raw, 0);
+    device_init(&d, now, raw, 0, eeprom);
 }
 
 void Bench::frame(const uint8_t* bytes, size_t n) {

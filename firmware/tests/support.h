@@ -16,6 +16,13 @@
 
 extern std::vector<uint8_t> g_tx;  // bytes "sent" by the device
 extern uint16_t g_tx_room;         // what serial_tx_space() reports
+// An erased EEPROM's settings image (all 0xFF): the default settings, status BLANK.
+const uint8_t* blank_eeprom();
+
+// What a count means at the default counts per revolution (ECCB_ENCODER_CPR).
+const CountScale& default_scale();
+// Motion::init and the default settings' counts per revolution and gains, as a booted device has.
+void init_motion(Motion* mo, const int32_t raw[2]);
 
 std::vector<ProtoFrame> take_frames();  // decodes and clears the capture
 
@@ -26,7 +33,8 @@ struct Bench {
     int32_t raw[2] = {0, 0};
     LinkStats link = {0, 0};
 
-    Bench();
+    Bench();  // booted from an erased EEPROM: the default settings
+    explicit Bench(const uint8_t* eeprom);  // booted from this EEPROM image
     void frame(const uint8_t* bytes, size_t n);   // one encoded frame (with delimiter)
     void tick();                                  // now += 1 ms, then one control tick
     void ticks(int n) {

@@ -29,16 +29,18 @@ uint16_t ref_crc(const uint8_t* p, size_t n) {
 int ref_payload_size(int type) {
     switch (type) {
         case 0x01: return 6;
-        case 0x02: case 0x05: case 0x06: case 0x07: return 0;
+        case 0x02: case 0x05: case 0x06: case 0x07: case 0x10: case 0x12: return 0;
         case 0x03: case 0x04: return 9;
         case 0x08: return 17;
         case 0x09: return 3;
         case 0x0A: case 0x0E: return 1;
         case 0x0F: return 3;
+        case 0x11: return 54;
         case 0x0B: return 2;
         case 0x0C: return 8;
         case 0x0D: return 52;
-        case 0x40: return 30;
+        case 0x40: return 31;
+        case 0x45: return 56;
         case 0x41: case 0x42: case 0x44: return 8;
         case 0x43: return 48;
         case 0x70: return 52;

@@ -70,7 +70,8 @@ TEST(hello_reply_describes_the_firmware) {
     CHECK_EQ(r.max_telemetry_hz, ECCB_BAUD == 115200UL ? 164 : ECCB_MAX_TELEMETRY_HZ);
     CHECK_EQ(r.watchdog_ms, 500);
     CHECK_EQ(r.baud, ECCB_BAUD);
-    CHECK_EQ(r.capabilities, 0x77u);  // closed loop, time + angle profiles, hw wdt, rt estop, sync
+    CHECK_EQ(r.capabilities, 0xF7u);  // all but ground truth: loop, profiles, wdt, estop, sync, settings
+    CHECK_EQ(r.settings, SETTINGS_BLANK);  // the bench boots from an erased EEPROM
     // A different protocol version is still answered (the host decides).
     MsgHello old = {0, 0};
     SEND(b, encode_hello, old, 1);
@@ -264,7 +265,7 @@ TEST(telemetry_stream_and_content) {
     for (int i = 0; i < 10; ++i) {
         b.raw[0] += 4;
         b.tick();
-        CHECK_NEAR(b.d.motion.w[0].est.w(), 4000.0 * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-3);
+        CHECK_NEAR(b.d.motion.w[0].est.w(default_scale().speed_scale), 4000.0 * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-3);
     }
     CHECK_EQ(b.d.count[0], 40);
     CHECK_EQ(b.d.count[1], b.raw[1]);
@@ -367,7 +368,7 @@ TEST(profiles_over_the_wire) {
     // Phase-locked: the setpoint follows the wheel's angle. Angle 1.0 rad -> 7.5 rad/s.
     b.raw[0] = (int32_t)lround(1.0 * ECCB_ENCODER_CPR / (2.0 * M_PI));
     b.tick();
-    const double a = b.d.motion.w[0].angle.rad();
+    const double a = b.d.motion.w[0].angle.rad(default_scale());
     CHECK_NEAR(b.d.motion.w[0].speed_setpoint(), 5.0 + 2.5 * a, 1e-3);
     CHECK_EQ(b.d.motion.w[0].mode, MODE_PROFILE);
     // The angle counts from the host's zero: after RESET_ENCODERS angle 0 -> 5 rad/s.

@@ -7,26 +7,27 @@
 #include "motion.h"
 #include "quadrature.h"
 #include "rig_model.h"
+#include "support.h"
 
 static const double kCountsPerRad = ECCB_ENCODER_CPR / (2.0 * M_PI);
 
 TEST(speed_estimate_constant_speed_is_exact) {
     SpeedEstimator e;
     e.init(1000);
-    CHECK_EQ(e.w(), 0.0);
+    CHECK_EQ(e.w(default_scale().speed_scale), 0.0);
     // 4 counts per tick = 4000 counts/s = 13.09 rad/s at 1920 counts per turn.
     int32_t c = 1000;
     for (int k = 0; k < ECCB_SPEED_WINDOW - 1; ++k) {
         c += 4;
         e.update(c);
         // The window fills: the estimate ramps while the history still holds the start count.
-        CHECK_NEAR(e.w(), 4.0 * (k + 1) * ECCB_SPEED_SCALE, 1e-4);
+        CHECK_NEAR(e.w(default_scale().speed_scale), 4.0 * (k + 1) * default_scale().speed_scale, 1e-4);
     }
     for (int k = 0; k < 100; ++k) {
         c += 4;
         e.update(c);
     }
-    CHECK_NEAR(e.w(), 4.0 * ECCB_CONTROL_RATE_HZ * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-4);
+    CHECK_NEAR(e.w(default_scale().speed_scale), 4.0 * ECCB_CONTROL_RATE_HZ * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-4);
 }
 
 TEST(speed_estimate_resolution_and_sign) {
@@ -39,8 +40,8 @@ TEST(speed_estimate_resolution_and_sign) {
     }
     const double expected = -(4.0 / 3.0) * ECCB_CONTROL_RATE_HZ / kCountsPerRad;
     // One count over the window is the resolution.
-    CHECK_NEAR(e.w(), expected, ECCB_SPEED_SCALE + 1e-6);
-    CHECK(e.w() < 0.0f);
+    CHECK_NEAR(e.w(default_scale().speed_scale), expected, default_scale().speed_scale + 1e-6);
+    CHECK(e.w(default_scale().speed_scale) < 0.0f);
 }
 
 TEST(speed_estimate_survives_count_wrap) {
@@ -51,21 +52,21 @@ TEST(speed_estimate_survives_count_wrap) {
         c = (int32_t)((uint32_t)c + 10u);
         e.update(c);
     }
-    CHECK_NEAR(e.w(), 10.0 * ECCB_SPEED_WINDOW * ECCB_SPEED_SCALE, 1e-4);
+    CHECK_NEAR(e.w(default_scale().speed_scale), 10.0 * ECCB_SPEED_WINDOW * default_scale().speed_scale, 1e-4);
 }
 
 TEST(wheel_angle_modulo_toward_minus_infinity) {
     WheelAngle a;
     a.init();
     CHECK_EQ(a.pos, 0);
-    a.update(-1);
+    a.update(-1, ECCB_ENCODER_CPR);
     CHECK_EQ(a.pos, ECCB_ENCODER_CPR - 1);  // count -1 is just below a full turn
-    a.update(ECCB_ENCODER_CPR + 5);
+    a.update(ECCB_ENCODER_CPR + 5, ECCB_ENCODER_CPR);
     CHECK_EQ(a.pos, 5);
     int32_t c = ECCB_ENCODER_CPR + 5;
     for (int k = 0; k < 10000; ++k) {  // many turns backwards in steps of 7
         c -= 7;
-        a.update(c);
+        a.update(c, ECCB_ENCODER_CPR);
         int32_t m = c % ECCB_ENCODER_CPR;
         if (m < 0) {
             m += ECCB_ENCODER_CPR;
@@ -75,8 +76,8 @@ TEST(wheel_angle_modulo_toward_minus_infinity) {
             break;
         }
     }
-    CHECK_NEAR(a.rad(), a.pos * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-5);
-    CHECK(a.rad() < 2.0 * M_PI);
+    CHECK_NEAR(a.rad(default_scale()), a.pos * 2.0 * M_PI / ECCB_ENCODER_CPR, 1e-5);
+    CHECK(a.rad(default_scale()) < 2.0 * M_PI);
 }
 
 TEST(float_bit_helpers_match_float_compares) {
@@ -155,7 +156,7 @@ LoopResult closed_loop_step(float sp, double seconds, double band) {
     EventQueue q;
     q.init();
     int32_t raw[2] = {0, 0};
-    mo.init(raw);
+    init_motion(&mo, raw);
     mo.set_speed(0, sp, &q, 0);
     LoopResult r = {0.0, 0.0, 0.0, 0.0};
     const int n = (int)(seconds * ECCB_CONTROL_RATE_HZ);
@@ -212,7 +213,7 @@ TEST(pid_anti_windup_leaves_saturation_promptly) {
     EventQueue q;
     q.init();
     int32_t raw[2] = {0, 0};
-    mo.init(raw);
+    init_motion(&mo, raw);
     mo.set_speed(0, 30.0f, &q, 0);
     int k = 0;
     for (; k < 5 * ECCB_CONTROL_RATE_HZ; ++k) {
@@ -245,7 +246,7 @@ TEST(pid_integrator_does_not_wind_up) {
     // output leaves +1 within a tick of the error changing sign.
     Pid p;
     PidGains g = {0.0f, 1.0f, 0.0f, 0.0f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.reset();
     for (int k = 0; k < 5000; ++k) {
         p.update_rad_s(30.0f, 17.0f);
@@ -266,7 +267,7 @@ TEST(pid_holds_integrator_while_feedforward_saturates) {
     // feed-forward + P at once instead of carrying a wound-up integral.
     Pid p;
     PidGains g = {0.1f, 1.0f, 0.0f, 0.058f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.reset();
     for (int k = 0; k < 5000; ++k) {
         CHECK_EQ(p.update_rad_s(30.0f, 17.0f), 1.0f);
@@ -280,7 +281,7 @@ TEST(pid_integrator_bounded_to_duty_range) {
     // is allowed (it pulls out of saturation) but the integrator stays within [-1, 1].
     Pid p;
     PidGains g = {0.0f, 1.0f, 0.0f, 1.0f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.reset();
     for (int k = 0; k < 10000; ++k) {
         p.update_rad_s(-5.0f, -10.0f);
@@ -292,7 +293,7 @@ TEST(pid_integrator_bounded_to_duty_range) {
 TEST(pid_anti_windup_negative_side) {
     Pid p;
     PidGains g = {0.1f, 1.0f, 0.0f, 0.0f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.reset();
     for (int k = 0; k < 10000; ++k) {
         CHECK_EQ(p.update_rad_s(-40.0f, 0.0f), -1.0f);  // error -40 rad/s for 10 s
@@ -318,7 +319,7 @@ TEST(pid_bumpless_switch_from_open_loop) {
     EventQueue q;
     q.init();
     int32_t raw[2] = {0, 0};
-    mo.init(raw);
+    init_motion(&mo, raw);
     mo.set_duty(0, 0.5f, &q, 0);
     for (int k = 0; k < 1000; ++k) {
         raw[0] = m.counts();
@@ -326,7 +327,7 @@ TEST(pid_bumpless_switch_from_open_loop) {
         m.step(mo.w[0].duty_out, ECCB_DT);
     }
     CHECK_EQ(mo.w[0].duty_out, 0.5f);
-    const float w_now = mo.w[0].est.w();
+    const float w_now = mo.w[0].est.w(default_scale().speed_scale);
     mo.set_speed(0, w_now, &q, 0);
     float prev = 0.5f;
     float max_step = 0.0f;
@@ -349,7 +350,7 @@ TEST(pid_bumpless_switch_from_open_loop) {
     // With feed-forward the integrator takes the rest: I = duty - kff*w.
     Pid p;
     PidGains g = {0.1f, 1.0f, 0.0f, 0.05f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.start(0.6f, 8.0f);
     CHECK_NEAR(p.integ_duty(), 0.6f - 0.05f * 8.0f, 1e-6);
     CHECK_NEAR(p.update_rad_s(8.0f, 8.0f), 0.6f, 1e-3);
@@ -358,7 +359,7 @@ TEST(pid_bumpless_switch_from_open_loop) {
 TEST(pid_derivative_on_measurement) {
     Pid p;
     PidGains g = {0.0f, 0.0f, 0.01f, 0.0f};
-    p.set_gains(g);
+    p.set_gains(g, default_scale());
     p.reset();
     CHECK_EQ(p.update_rad_s(5.0f, 0.0f), 0.0f);  // first update: no derivative history, no kick
     // Measurement up 0.001 rad/s in one tick = 1 rad/s^2: -kd * 1 = -0.01.

@@ -3,6 +3,7 @@
 #include <math.h>
 
 #include "check.h"
+#include "support.h"
 #include "motion.h"
 #include "profile.h"
 
@@ -235,7 +236,7 @@ TEST(profile_end_modes_through_motion) {
     EventQueue q;
     q.init();
     int32_t raw[2] = {0, 0};
-    mo.init(raw);
+    init_motion(&mo, raw);
     ProtoPoint p[2] = {pt(0.0f, 2.0f), pt(0.1f, 4.0f)};
     int32_t d;
     mo.begin_profile(0, PK_SPEED_TIME, 2, PO_HOLD, 0.0f, &q, 0);

@@ -168,7 +168,7 @@ TEST(estop_isr_hit_during_clear_is_not_lost) {
 
 TEST(hardware_watchdog_reset_flag_until_hello) {
     Bench b;
-    device_init(&b.d, 0, b.raw, 0x08);  // MCUSR with WDRF
+    device_init(&b.d, 0, b.raw, 0x08, blank_eeprom());  // MCUSR with WDRF
     device_boot_event(&b.d, 0);
     MsgSetTelemetry t = {100, 0};
     uint8_t buf[PROTO_MAX_FRAME];

@@ -19,11 +19,15 @@ from pathlib import Path
 from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.body import BodyModel, PlanarModel
+from sim_backend.device.eeprom import SIZE as EEPROM_SIZE
+from sim_backend.device.eeprom import Eeprom
 from sim_backend.model.encoder import Encoder
 
 from .harness import Avr
 
 EM_AVR = 83
+SETTINGS_BYTES = fw.SETTINGS_IMAGE_SIZE
+"""The part of the EEPROM the firmware writes (its settings image), copied back every slice."""
 EF_AVR_ARCH_AVR5 = 5  # the ATmega328P's architecture (the Mega 2560's is avr6)
 
 
@@ -53,12 +57,16 @@ class FirmwareDevice:
         model: BodyModel | None = None,
         *,
         tick_s: float = 1.0 / fw.CONTROL_RATE_HZ,
+        eeprom: Eeprom | None = None,
     ) -> None:
         path = Path(elf)
         if not path.is_file():
             raise UsageError(f"firmware ELF not found: {path}")
         check_uno_elf(path)
         self.avr = Avr(path)
+        self.eeprom = eeprom or Eeprom()
+        """The board's EEPROM (the settings): loaded into the AVR's, its changes copied back."""
+        self.avr.eeprom_set(bytes(self.eeprom.data))
         self.model: BodyModel = model or PlanarModel()
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`sim_backend.device.body`)."""
@@ -119,11 +127,24 @@ class FirmwareDevice:
         hz = self.avr.frequency
         self.sync_edges.extend((cycle / hz, level) for cycle, level in self.avr.take_sync_edges())
         self.ticks += 1
+        self.save_eeprom(SETTINGS_BYTES)
+
+    def save_eeprom(self, n: int = EEPROM_SIZE) -> None:
+        """Copy the AVR's first ``n`` EEPROM bytes back to :attr:`eeprom` (and its file) if the
+        firmware wrote them: every slice for the settings, so the file has them by the time
+        the firmware reports them stored."""
+        data = self.avr.eeprom_get(n)
+        if data != self.eeprom.data[:n]:
+            self.eeprom.data[:n] = data
+            self.eeprom.mark_changed()
+            self.eeprom.save()
 
     def drain(self) -> bytes:
         """The bytes the UART sent since the last drain."""
         return self.avr.uart_pull()
 
     def close(self) -> None:
-        """Free the emulated AVR."""
+        """Keep the EEPROM, then free the emulated AVR."""
+        if not self.avr.closed:
+            self.save_eeprom()
         self.avr.close()

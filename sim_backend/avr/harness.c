@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "avr_eeprom.h"
 #include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
@@ -249,6 +250,8 @@ void eh_take_duty(eh_t* h, double* out);
 void eh_outputs(const eh_t* h, uint8_t* out);
 void eh_set_measure(eh_t* h, int on);
 int eh_sync_level(const eh_t* h);
+int eh_eeprom_set(eh_t* h, const uint8_t* data, int n);
+int eh_eeprom_get(eh_t* h, uint8_t* out, int n);
 int eh_sync_pull(eh_t* h, uint64_t* cycles, uint8_t* levels, int cap);
 void eh_get_stats(const eh_t* h, eh_stats_t* out);
 int eh_stats_size(void);
@@ -402,6 +405,19 @@ void eh_set_measure(eh_t* h, int on) {
 void eh_get_stats(const eh_t* h, eh_stats_t* out) { *out = h->st; }
 
 int eh_sync_level(const eh_t* h) { return h->sync_level; }
+
+// The EEPROM's first n bytes, set (before the AVR runs: the sketch reads its settings in setup())
+// or read back; 0 on success. simavr 1.6's EEPROM ioctls return -1 on success too (and -2 for a
+// bad argument), so only -2 is a failure here.
+int eh_eeprom_set(eh_t* h, const uint8_t* data, int n) {
+    avr_eeprom_desc_t d = {(uint8_t*)data, 0, (uint32_t)n};
+    return avr_ioctl(h->avr, AVR_IOCTL_EEPROM_SET, &d) == -2 ? -2 : 0;
+}
+
+int eh_eeprom_get(eh_t* h, uint8_t* out, int n) {
+    avr_eeprom_desc_t d = {out, 0, (uint32_t)n};
+    return avr_ioctl(h->avr, AVR_IOCTL_EEPROM_GET, &d) == -2 ? -2 : 0;
+}
 
 int eh_sync_pull(eh_t* h, uint64_t* cycles, uint8_t* levels, int cap) {
     const int n = (int)h->sync_n < cap ? (int)h->sync_n : cap;

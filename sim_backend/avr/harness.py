@@ -86,6 +86,10 @@ def _load() -> ctypes.CDLL:
             lib.eh_sync_level.argtypes = [vp]
             lib.eh_sync_pull.restype = i32
             lib.eh_sync_pull.argtypes = [vp, ctypes.POINTER(u64), u8p, i32]
+            lib.eh_eeprom_set.restype = i32
+            lib.eh_eeprom_set.argtypes = [vp, cp, i32]
+            lib.eh_eeprom_get.restype = i32
+            lib.eh_eeprom_get.argtypes = [vp, u8p, i32]
             if lib.eh_stats_size() != ctypes.sizeof(_Stats):
                 raise UsageError("the simavr harness library does not match its binding")
             _lib = lib
@@ -107,6 +111,11 @@ class Avr:
         self._sync_cycles = (ctypes.c_uint64 * 64)()
         self._sync_levels = (ctypes.c_uint8 * 64)()
         self.frequency = int(self._lib.eh_frequency(handle))
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` freed the emulated AVR."""
+        return self._h is None
 
     def _handle(self) -> int:
         if self._h is None:
@@ -165,6 +174,20 @@ class Avr:
             out += [(int(cycles[i]), bool(levels[i])) for i in range(n)]
             if n < len(cycles):
                 return out
+
+    def eeprom_set(self, data: bytes) -> None:
+        """Put ``data`` at the start of the EEPROM (before running: the sketch reads it at boot)."""
+        if self._lib.eh_eeprom_set(self._handle(), data, len(data)) != 0:
+            raise UsageError(f"simavr: cannot set {len(data)} bytes of EEPROM")
+        if self.eeprom_get(len(data)) != data:
+            raise UsageError("simavr: the EEPROM did not take the bytes it was given")
+
+    def eeprom_get(self, n: int) -> bytes:
+        """The EEPROM's first ``n`` bytes."""
+        buf = (ctypes.c_uint8 * n)()
+        if self._lib.eh_eeprom_get(self._handle(), buf, n) != 0:
+            raise UsageError(f"simavr: cannot read {n} bytes of EEPROM")
+        return bytes(buf)
 
     def set_measure(self, on: bool) -> None:
         """Start (or stop) the interrupt measurements; clears all statistics."""

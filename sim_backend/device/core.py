@@ -29,6 +29,10 @@ from sim_backend.model.encoder import TAU, Encoder
 
 from . import firmware as fw
 from .body import BodyModel, PlanarModel
+from .eeprom import Eeprom
+from .firmware.encoders import Encoders
+from .firmware.motors import motor_duty
+from .firmware.storage import storage_read, storage_service
 
 MCUSR_PORF = 0x01
 MCUSR_EXTRF = 0x02
@@ -40,11 +44,11 @@ CAPABILITIES = (
     | p.Capability.GROUND_TRUTH
     | p.Capability.RT_ESTOP
     | p.Capability.SYNC_OUTPUT
+    | p.Capability.SETTINGS
 )
 """What the virtual board offers: everything but the hardware watchdog (it has no MCU)."""
 
 GROUND_TRUTH_FRAME_BYTES = 60
-_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 SYNC_EDGES_KEPT = 4096
 """How many of the sync LED's latest edges :attr:`VirtualDevice.sync_edges` keeps (8 minutes)."""
 
@@ -80,15 +84,23 @@ class VirtualDevice:
     telemetry goes out). The firmware's logic is :mod:`.firmware`, a port of the C++.
     """
 
-    def __init__(self, model: BodyModel | None = None, config: DeviceConfig | None = None) -> None:
+    def __init__(
+        self,
+        model: BodyModel | None = None,
+        config: DeviceConfig | None = None,
+        eeprom: Eeprom | None = None,
+    ) -> None:
         self.model: BodyModel = model or PlanarModel()
         self.config = config or DeviceConfig()
         cfg = self.config
+        self.eeprom = eeprom or Eeprom()
+        """The board's EEPROM, the settings' home (:mod:`.eeprom`; outlives a reset if shared)."""
+        self.eeprom.power_on()
         self.control_rate_hz = fw.CONTROL_RATE_HZ
         self._dt = 1.0 / self.control_rate_hz
         self.encoder = Encoder(fw.ENCODER_CPR)
         self._link_stats = fw.LinkStats(0, 0)
-        self._duty_in = (0.0, 0.0)
+        self._duty_in: tuple[float, float, tuple[bool, bool]] = (0.0, 0.0, (False, False))
         self._duty_out = (0.0, 0.0)
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`.body`)."""
@@ -118,28 +130,34 @@ class VirtualDevice:
         self.frames_received = 0
         self.trace: list[tuple[object, ...]] | None = [] if cfg.trace else None
         """With ``DeviceConfig.trace``: one entry per call into the firmware logic, ``(op,
-        inputs..., tx-space values it read, bytes it wrote)``; ops ``B`` boot, ``R`` received
-        bytes, ``E`` the interrupt's ESTOP, ``T`` tick (with both duties' float bits), ``S`` the
-        loop's ESTOP service and event flush."""
+        inputs..., tx-space values it read, bytes it wrote)``; ops ``B`` boot (with the EEPROM's
+        settings image), ``R`` received bytes, ``E`` the interrupt's ESTOP, ``T`` tick (with both
+        duties' float bits), ``S`` the loop's ESTOP service, EEPROM step (whether the EEPROM was
+        ready; the byte written, address and value, -1 for none) and event flush."""
         self._op_space: list[int] = []
         self._op_out = bytearray()
 
-        # setup(): encoders read, device_init, EVENT(BOOT) queued.
+        # setup(): encoders read (no polarity yet), the EEPROM read, device_init, EVENT(BOOT).
+        self._encoders = Encoders(self._wiring())
+        self._polarity_known = False
+        image = storage_read(self.eeprom)
         self.fw = fw.Device(
             self,
             self._read_raw(),
             cfg.boot_cause,
+            image,
             baud=cfg.baud,
             board=int(p.Board.VIRTUAL),
             capabilities=int(CAPABILITIES),
         )
+        self._polarity_known = True
         both = fw.TELEMETRY_WIRE_BYTES + GROUND_TRUTH_FRAME_BYTES
         self.fw.max_telemetry_hz_gt = min(self.fw.max_telemetry_hz, cfg.baud * 8 // (100 * both))
         self.fw.on_telemetry = self._after_telemetry
         raw = self._read_raw()
         self.fw.boot_event(0)
         self.fw.out.flush_events()
-        self._traced("B", raw[0], raw[1], cfg.boot_cause)
+        self._traced("B", raw[0], raw[1], cfg.boot_cause, image)
 
     # ------------------------------------------------------------------ the core API
 
@@ -208,10 +226,13 @@ class VirtualDevice:
             self._rx_buf.clear()
             self._parse(data)
         dev.service_estop(t_us)
+        ready = self.eeprom.ready()
+        written = storage_service(dev, self.eeprom, t_us)
+        self.eeprom.tick()
         if dev.out.events.ev:
             dev.out.flush_events()
         if self.trace is not None:
-            self._traced("S", t_us)
+            self._traced("S", t_us, int(ready), *(written or (-1, -1)))
         d0, d1 = self.motor_duty  # the physics: the applied duties held over the tick
         self.body.advance(self._dt, d0, d1)
         self.ticks += 1
@@ -297,18 +318,21 @@ class VirtualDevice:
 
     # ------------------------------------------------------------------ hardware models
 
-    def _read_raw(self) -> tuple[int, int]:
-        """The encoders: counts of the true wheel angles (what the interrupt decoder holds).
+    def _wiring(self) -> tuple[int, int]:
+        """The encoders' counts of the true wheel angles (what the interrupt decoder holds).
 
         :meth:`Encoder.counts` inlined, in its order of operations (it runs every tick):
-        ``floor(phi / 2pi * cpr)``, wrapped to int32 only when it left the range.
+        ``floor(phi / 2pi * cpr)``.
         """
         phi0, phi1 = self.body.wheel_angles
         cpr = fw.ENCODER_CPR
-        c0, c1 = math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
-        if not (_I32_MIN <= c0 <= _I32_MAX and _I32_MIN <= c1 <= _I32_MAX):
-            return fw.wrap_i32(c0), fw.wrap_i32(c1)
-        return c0, c1
+        return math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
+
+    def _read_raw(self) -> tuple[int, int]:
+        """``encoders_read``: the raw counts, with the settings' polarity once the device has
+        read its settings (setup() reads the encoders once before)."""
+        reverse = self.fw.enc_reverse if self._polarity_known else (False, False)
+        return self._encoders.read(self._wiring(), reverse)
 
     def _write_sync_led(self) -> None:
         """The sketch's first act in a tick: the sync output's level to its pin (an LED)."""
@@ -318,15 +342,17 @@ class VirtualDevice:
             self.sync_edges.append((self.ticks * self._dt, level))
 
     def _motors_apply(self) -> None:
-        """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
+        """``motors_apply``: the 8-bit PWM of each duty with its sign (flipped for a reversed
+        motor); all off while latched."""
         if self.fw.estop.latched:
             self.motor_duty = (0.0, 0.0)
             return
         w = self.fw.motion.w
         d0, d1 = w[0].duty_out, w[1].duty_out
-        if (d0, d1) != self._duty_in:  # the PWM of an unchanged duty is unchanged
-            self._duty_in = (d0, d1)
-            self._duty_out = (_pwm_duty(d0), _pwm_duty(d1))
+        rev = self.fw.motor_reverse
+        if (d0, d1, rev) != self._duty_in:  # the PWM of an unchanged duty is unchanged
+            self._duty_in = (d0, d1, rev)
+            self._duty_out = (motor_duty(d0, rev[0]), motor_duty(d1, rev[1]))
         self.motor_duty = self._duty_out
 
     def _after_telemetry(self, t_us: int) -> None:
@@ -348,12 +374,6 @@ class VirtualDevice:
             f32(g.wz_rad_s), f32(g.normal_n), f32(g.friction_x_n), f32(g.friction_y_n),
             f32(g.phi0_rad), f32(g.phi1_rad), g.contact, self.fw.sync.pin, 0,
         )  # fmt: skip
-
-
-def _pwm_duty(d: float) -> float:
-    """What the H-bridge applies for duty ``d``: its 8-bit PWM, with the sign."""
-    pwm = fw.pwm8(d)
-    return 0.0 if pwm == 0 else math.copysign(pwm / 255.0, d)
 
 
 _ESTOP_TYPE = int(p.MsgType.ESTOP)

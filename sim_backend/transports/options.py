@@ -30,6 +30,7 @@ from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.eeprom import Eeprom
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
@@ -85,6 +86,7 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "fault_dir": (_choice, "both", "where corruption and drops apply: both, to_device, to_host"),
     "seed": (_int, "0", "seed of the fault generator (runs replay exactly)"),
     "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
+    "eeprom": (str, "none", "keep the board's EEPROM (its settings) in this file: 1024 raw bytes"),
     "model": (_model, MODELS[0], "the body's physics: planar (both wheels) or line (1-D, paper)"),
 }
 
@@ -114,6 +116,8 @@ class SimOptions:
     faults: FaultConfig = field(default_factory=FaultConfig)
     firmware: str | None = None
     """Path of a firmware ELF: the real sketch in simavr (:mod:`sim_backend.avr`)."""
+    eeprom: str | None = None
+    """File the board's EEPROM is kept in (:mod:`sim_backend.device.eeprom`), else in memory."""
 
     def __post_init__(self) -> None:
         if self.baud <= 0 or self.baud > 4_000_000:
@@ -123,19 +127,20 @@ class SimOptions:
             raise UsageError(f"reset_delay_s must be >= 0, got {self.reset_delay_s}")
 
     def device_factory(self, *, measure_loop: bool = False) -> Callable[[], DeviceCore]:
-        """A function building a fresh device (at boot, or after a reset)."""
+        """A function building a fresh device (at boot, or after a reset) on one EEPROM."""
+        eeprom = Eeprom(self.eeprom)
         if self.firmware is not None:
             from sim_backend.avr.device import FirmwareDevice
 
             elf, model = self.firmware, self.model
-            return lambda: FirmwareDevice(elf, model)
+            return lambda: FirmwareDevice(elf, model, eeprom=eeprom)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
             measure_loop=measure_loop,
         )
         model = self.model
-        return lambda: VirtualDevice(model, config)
+        return lambda: VirtualDevice(model, config, eeprom)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""
@@ -208,6 +213,7 @@ def from_items(
         reset_delay_s=value("reset_delay_s", _float, 0.0),
         faults=faults,
         firmware=value("firmware", str, None) or None,
+        eeprom=value("eeprom", str, None) or None,
     )
 
 

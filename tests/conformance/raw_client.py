@@ -150,12 +150,22 @@ class RawClient:
             raise ConformanceError(f"{type(msg).__name__} accepted, expected a NACK: {ans}")
         return ans
 
-    def hello(self, version: int = p.PROTOCOL_VERSION, schema: int = p.SCHEMA_HASH) -> p.HelloReply:
-        """HELLO, answered with HELLO_REPLY."""
-        seq = self.send(p.Hello(version, schema))
-        frame = self.answer(seq, p.MsgType.HELLO)
-        assert isinstance(frame.msg, p.HelloReply)
-        return frame.msg
+    def hello(
+        self, version: int = p.PROTOCOL_VERSION, schema: int = p.SCHEMA_HASH, tries: int = 3
+    ) -> p.HelloReply:
+        """HELLO, answered with HELLO_REPLY; repeated while unanswered, as spec §3 has the host
+        do (a board still in its setup() drops what it receives)."""
+        for attempt in range(tries):
+            seq = self.send(p.Hello(version, schema))
+            try:
+                frame = self.answer(seq, p.MsgType.HELLO)
+            except ConformanceError:
+                if attempt + 1 == tries:
+                    raise
+                continue
+            assert isinstance(frame.msg, p.HelloReply)
+            return frame.msg
+        raise AssertionError("unreachable")
 
     def messages(self, cls: type[M], timeout_s: float, count: int) -> list[M]:
         """The next ``count`` messages of type ``cls`` (fewer if ``timeout_s`` runs out)."""

@@ -23,10 +23,17 @@
     F(points[4].y) F(points[5].x) F(points[5].y)
 #define FIELDS_PROFILE_START(F) F(mask)
 #define FIELDS_SET_SYNC(F) F(enable) F(seed)
+#define FIELDS_SETTINGS_RECORD(F)                                                                \
+    F(counts_per_rev) F(enc0_reverse) F(enc1_reverse) F(motor0_reverse) F(motor1_reverse)        \
+    F(watchdog_ms) F(telemetry_hz) F(kp0) F(ki0) F(kd0) F(kff0) F(kp1) F(ki1) F(kd1) F(kff1)     \
+    F(name[0]) F(name[1]) F(name[2]) F(name[3]) F(name[4]) F(name[5]) F(name[6]) F(name[7])      \
+    F(name[8]) F(name[9]) F(name[10]) F(name[11])
+#define FIELDS_SET_SETTINGS(F) FIELDS_SETTINGS_RECORD(F)
+#define FIELDS_SETTINGS(F) F(cmd_seq) FIELDS_SETTINGS_RECORD(F)
 #define FIELDS_HELLO_REPLY(F)                                                                    \
     F(hello_seq) F(protocol_version) F(schema_hash) F(fw_major) F(fw_minor) F(fw_patch) F(board) \
     F(n_wheels) F(max_profile_points) F(counts_per_rev) F(control_rate_hz) F(max_telemetry_hz)   \
-    F(watchdog_ms) F(baud) F(capabilities)
+    F(watchdog_ms) F(baud) F(capabilities) F(settings)
 #define FIELDS_ACK(F) F(cmd_seq) F(cmd_type) F(reserved) F(value)
 #define FIELDS_NACK(F) F(cmd_seq) F(cmd_type) F(error) F(detail)
 #define FIELDS_TELEMETRY(F)                                                                      \
@@ -51,11 +58,13 @@
     M(MSG_PROFILE_DATA, MsgProfileData, profile_data, FIELDS_PROFILE_DATA)          \
     M(MSG_PROFILE_START, MsgProfileStart, profile_start, FIELDS_PROFILE_START)      \
     M(MSG_SET_SYNC, MsgSetSync, set_sync, FIELDS_SET_SYNC)                          \
+    M(MSG_SET_SETTINGS, MsgSetSettings, set_settings, FIELDS_SET_SETTINGS)          \
     M(MSG_HELLO_REPLY, MsgHelloReply, hello_reply, FIELDS_HELLO_REPLY)              \
     M(MSG_ACK, MsgAck, ack, FIELDS_ACK)                                             \
     M(MSG_NACK, MsgNack, nack, FIELDS_NACK)                                         \
     M(MSG_TELEMETRY, MsgTelemetry, telemetry, FIELDS_TELEMETRY)                     \
     M(MSG_EVENT, MsgEvent, event, FIELDS_EVENT)                                     \
+    M(MSG_SETTINGS, MsgSettings, settings, FIELDS_SETTINGS)                         \
     M(MSG_GROUND_TRUTH, MsgGroundTruth, ground_truth, FIELDS_GROUND_TRUTH)
 
 // Encodes a frame of a type without payload with its own typed encoder; 0 if not such a type.
@@ -66,6 +75,8 @@ inline size_t encode_empty_typed(uint8_t type, uint16_t seq, uint8_t flags, uint
         case MSG_STOP: return encode_stop(seq, flags, out, cap);
         case MSG_ESTOP: return encode_estop(seq, flags, out, cap);
         case MSG_CLEAR_ESTOP: return encode_clear_estop(seq, flags, out, cap);
+        case MSG_GET_SETTINGS: return encode_get_settings(seq, flags, out, cap);
+        case MSG_RESET_SETTINGS: return encode_reset_settings(seq, flags, out, cap);
         default: return 0;
     }
 }

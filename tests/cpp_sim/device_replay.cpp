@@ -7,15 +7,19 @@
 // files (control, profile, motion, report, device, commands, protocol), like firmware/tests.
 //
 // Input, one call per line (integers in decimal, bytes in hex, "-" for none):
-//   B raw0 raw1 cause          | n s1..sn    device_init + device_boot_event + flush_events
+//   B raw0 raw1 cause hex      | n s1..sn    device_init (hex: the EEPROM's settings image) +
+//                                            device_boot_event + flush_events
 //   R t raw0 raw1 hex          | n s1..sn    bytes to the decoder; per frame commands_handle,
 //                                            device_service_estop, flush_events
 //   E                          | 0           the receive interrupt's ESTOP (trigger_isr)
 //   T t raw0 raw1 rxe rxo      | n s1..sn    device_tick
-//   S t                        | n s1..sn    device_service_estop + flush_events
+//   S t ready                  | n s1..sn    device_service_estop, the EEPROM step (if `ready`
+//                                            and a write is pending: device_settings_write),
+//                                            flush_events
 // where s1..sn are the values serial_tx_space() returns during that call, in order.
-// Output, one line per call: "<op> <hex or -> [duty0 bits, duty1 bits for T] [SPACE!]", the
-// last marker if the call read the space a different number of times than the port did.
+// Output, one line per call: "<op> <hex or -> [duty0 bits, duty1 bits for T] [EEPROM address
+// and value written, -1 -1 for none, for S] [SPACE!]", the last marker if the call read the
+// space a different number of times than the port did.
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -105,10 +109,17 @@ int main() {
         g_out.clear();
         const std::string op = a.at(0);
         uint32_t duty_bits[2] = {0, 0};
+        int written[2] = {-1, -1};
         if (op == "B") {
             const int32_t raw[2] = {(int32_t)strtol(a.at(1).c_str(), NULL, 10),
                                     (int32_t)strtol(a.at(2).c_str(), NULL, 10)};
-            device_init(&g_dev, 0, raw, (uint16_t)strtoul(a.at(3).c_str(), NULL, 10));
+            const std::vector<uint8_t> eeprom = unhex(a.at(4));
+            if (eeprom.size() != SETTINGS_IMAGE_SIZE) {
+                fprintf(stderr, "B: an EEPROM image of %u bytes\n", (unsigned)eeprom.size());
+                return 2;
+            }
+            device_init(&g_dev, 0, raw, (uint16_t)strtoul(a.at(3).c_str(), NULL, 10),
+                        eeprom.data());
             g_dec.reset();
             device_boot_event(&g_dev, 0);
             g_dev.out.flush_events();
@@ -147,7 +158,16 @@ int main() {
             duty_bits[1] = eccb_bits(g_dev.motion.w[1].duty_out);
         } else if (op == "S") {
             const uint32_t t = (uint32_t)strtoul(a.at(1).c_str(), NULL, 10);
+            const bool ready = a.at(2) == "1";
             device_service_estop(&g_dev, t);
+            if (ready && g_dev.settings_out.busy()) {  // storage_service()
+                uint8_t addr;
+                uint8_t value;
+                if (device_settings_write(&g_dev, t, &addr, &value)) {
+                    written[0] = addr;
+                    written[1] = value;
+                }
+            }
             g_dev.out.flush_events();
         } else {
             fprintf(stderr, "unknown op %s\n", op.c_str());
@@ -156,6 +176,8 @@ int main() {
         print_out(op.c_str());
         if (op == "T") {
             printf(" %lu %lu", (unsigned long)duty_bits[0], (unsigned long)duty_bits[1]);
+        } else if (op == "S") {
+            printf(" %d %d", written[0], written[1]);
         }
         if (g_space_mismatch || g_space_next != g_space.size()) {
             printf(" SPACE!");

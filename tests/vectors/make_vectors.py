@@ -44,7 +44,11 @@ def vector(name: str, description: str, msg: p.Message, seq: int, flags: int = 0
     spec = p.SPEC_BY_CLASS[type(msg)]
     fields: dict[str, Any] = {}
     for field, value in msg._asdict().items():
-        fields[field] = [list(pt) for pt in value] if field == "points" else value
+        if isinstance(value, bytes):  # a byte array (the settings' name), as on the wire
+            size = next(f.size for f in spec.layout if f.name == field)
+            fields[field] = list(value.ljust(size, b"\0"))
+        else:
+            fields[field] = [list(pt) for pt in value] if field == "points" else value
     frame = p.encode(msg, seq, flags)
     raw = p.cobs_decode(frame[:-1])
     return {
@@ -151,6 +155,31 @@ def build() -> list[dict[str, Any]]:
         vector("profile_start", "both wheels", p.ProfileStart(p.WheelMask.BOTH), 17),
         vector("set_sync", "the sync output on, with a seed", p.SetSync(1, 0xBEEF), 18),
         vector("set_sync_off", "the sync output off, seed 0 (kept)", p.SetSync(0, 0), 19),
+        vector("get_settings", "empty payload", p.GetSettings(), 20),
+        vector(
+            "set_settings",
+            "a whole record: the largest host frame (62 bytes), a name of 12 characters",
+            p.SetSettings(
+                1200,
+                1,
+                0,
+                0,
+                1,
+                750,
+                100,
+                f32(0.12),
+                1.5,
+                0.0,
+                f32(0.058),
+                f32(0.09),
+                2.0,
+                f32(0.001),
+                0.0625,
+                b"Rig 7 (lab)~",
+            ),
+            21,
+        ),
+        vector("reset_settings", "empty payload", p.ResetSettings(), 22),
         vector(
             "hello_reply_uno",
             "an Uno at 1 Mbaud with all capabilities but ground truth",
@@ -174,7 +203,9 @@ def build() -> list[dict[str, Any]]:
                 | p.Capability.ANGLE_PROFILES
                 | p.Capability.HW_WATCHDOG
                 | p.Capability.RT_ESTOP
-                | p.Capability.SYNC_OUTPUT,
+                | p.Capability.SYNC_OUTPUT
+                | p.Capability.SETTINGS,
+                p.SettingsStatus.CORRUPT,
             ),
             0,
         ),
@@ -257,6 +288,36 @@ def build() -> list[dict[str, Any]]:
             "EVENT(PROFILE_DONE) on wheel 1",
             p.Event(987654321, p.EventCode.PROFILE_DONE, 1, 0),
             77,
+        ),
+        vector(
+            "settings",
+            "SETTINGS answering GET_SETTINGS: the largest frame (64 bytes), a short name",
+            p.Settings(
+                20,
+                1920,
+                0,
+                0,
+                0,
+                0,
+                500,
+                0,
+                f32(0.1),
+                1.0,
+                0.0,
+                f32(0.058),
+                f32(0.1),
+                1.0,
+                0.0,
+                f32(0.058),
+                b"rig-1",
+            ),
+            79,
+        ),
+        vector(
+            "event_settings_saved",
+            "EVENT(SETTINGS_SAVED)",
+            p.Event(2_500_000, p.EventCode.SETTINGS_SAVED, 0, 0),
+            80,
         ),
         vector(
             "event_sync_edge",

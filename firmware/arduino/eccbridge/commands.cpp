@@ -1,6 +1,8 @@
 // Received frames: dedup, validation, dispatch, answers (see commands.h). Plain C++.
 #include "commands.h"
 
+#include <string.h>
+
 namespace {
 
 // Outcome of one command: ACK(value) or NACK(error, detail).
@@ -68,28 +70,23 @@ Result set_duty_or_speed(Device* d, const ProtoFrame& f, uint32_t now, bool spee
     return ok(0);
 }
 
-// SET_PID's gains are four consecutive f32 (fields 1-4), read in a loop rather than through
-// decode_set_pid, which would spell out four copies of the same code.
+// SET_PID's gains are four consecutive f32 (fields 1-4) in PidGains' order, checked in a loop and
+// copied as they are rather than through decode_set_pid, which would spell out each field.
 static_assert(OFF_SET_PID_KI == OFF_SET_PID_KP + 4 && OFF_SET_PID_KD == OFF_SET_PID_KP + 8 &&
                   OFF_SET_PID_KFF == OFF_SET_PID_KP + 12 && PL_SET_PID == OFF_SET_PID_KP + 16,
               "SET_PID: the gains must be four consecutive f32");
+static_assert(sizeof(PidGains) == 16, "PidGains: four floats, the wire's order");
 Result set_pid(Device* d, const ProtoFrame& f) {
     const uint8_t mask = f.payload[OFF_SET_PID_MASK];
     if (!mask_ok(mask)) {
         return fail(E_BAD_WHEEL, 0);
     }
-    float g[4];
-    for (uint8_t k = 0; k < 4; ++k) {
-        g[k] = proto_get_f32(f.payload + OFF_SET_PID_KP + 4 * k);
-        if (!eccb_finite(g[k]) || g[k] < 0.0f) {
-            return fail(E_OUT_OF_RANGE, 1 + k);
-        }
+    const int8_t bad = eccb_gains_check(f.payload + OFF_SET_PID_KP, 4);
+    if (bad >= 0) {
+        return fail(E_OUT_OF_RANGE, 1 + bad);
     }
-    PidGains gains;
-    gains.kp = g[0];
-    gains.ki = g[1];
-    gains.kd = g[2];
-    gains.kff = g[3];
+    PidGains gains;  // kp, ki, kd, kff: the payload's order (checked above)
+    memcpy(&gains, f.payload + OFF_SET_PID_KP, sizeof gains);
     for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
         if (selected(mask, i)) {
             d->motion.set_gains(i, gains);
@@ -215,7 +212,23 @@ Result set_sync(Device* d, const ProtoFrame& f) {
     return ok(0);
 }
 
+// SET_SETTINGS and RESET_SETTINGS: a record checked field by field; in force at once with both
+// wheels stopped, then written to EEPROM in the background (docs/protocol.md 3.2).
+Result put_settings(Device* d, const SettingsRecord& r, uint32_t now) {
+    const int8_t bad = settings_check(r);
+    if (bad >= 0) {
+        return fail(E_OUT_OF_RANGE, bad);
+    }
+    d->motion.idle_all(&d->out.events, now);
+    d->settings = r;
+    device_apply_settings(d);
+    d->settings_status = SETTINGS_STORED;
+    d->settings_out.start(r);
+    return ok(0);
+}
+
 Result execute(Device* d, const ProtoFrame& f, uint32_t now, const int32_t raw[ECCB_N_WHEELS]) {
+    SettingsRecord r;
     switch (f.type) {
         case MSG_HEARTBEAT:
             return ok(0);
@@ -251,19 +264,19 @@ Result execute(Device* d, const ProtoFrame& f, uint32_t now, const int32_t raw[E
             return profile_start_cmd(d, f, now);
         case MSG_SET_SYNC:
             return set_sync(d, f);
+        case MSG_SET_SETTINGS:
+            memcpy(&r, f.payload, sizeof r);  // the decoder checked the length: PL_SET_SETTINGS
+            return put_settings(d, r, now);
+        case MSG_RESET_SETTINGS:
+            settings_defaults(&r);
+            return put_settings(d, r, now);
         default:
             // A valid frame of a type that is not a host command (e.g. a device-to-host type).
             return fail(E_UNKNOWN_TYPE, 0);
     }
 }
 
-void answer(Device* d, const AnswerMemory& a) {
-    if (a.nack) {
-        d->out.nack(a.seq, a.type, a.error, a.value);
-    } else {
-        d->out.ack(a.seq, a.type, a.value);
-    }
-}
+void answer(Device* d, const AnswerMemory& a) { d->out.answer(a.nack, a.seq, a.type, a.error, a.value); }
 
 }  // namespace
 
@@ -299,13 +312,14 @@ MsgHelloReply commands_hello_reply(const Device& d) {
     m.board = ECCB_BOARD_ID;
     m.n_wheels = ECCB_N_WHEELS;
     m.max_profile_points = ECCB_MAX_PROFILE_POINTS;
-    m.counts_per_rev = ECCB_ENCODER_CPR;
+    m.counts_per_rev = d.settings.counts_per_rev;
     m.control_rate_hz = ECCB_CONTROL_RATE_HZ;
     m.max_telemetry_hz = ECCB_MAX_TELEMETRY_HZ;
     m.watchdog_ms = d.host_wd.timeout_ms();
     m.baud = ECCB_BAUD;
     m.capabilities = CAP_CLOSED_LOOP_SPEED | CAP_TIME_PROFILES | CAP_ANGLE_PROFILES |
-                     CAP_HW_WATCHDOG | CAP_RT_ESTOP | CAP_SYNC_OUTPUT;
+                     CAP_HW_WATCHDOG | CAP_RT_ESTOP | CAP_SYNC_OUTPUT | CAP_SETTINGS;
+    m.settings = d.settings_status;
     return m;
 }
 
@@ -319,6 +333,11 @@ void commands_handle(Device* d, const ProtoFrame& f, uint32_t now_us,
         MsgHelloReply m = commands_hello_reply(*d);
         m.hello_seq = f.seq;
         d->out.hello_reply(m);
+        return;
+    }
+    if (f.type == MSG_GET_SETTINGS) {
+        // Read-only and answered with SETTINGS: outside the answer memory, like HELLO.
+        d->out.settings(f.seq, (const uint8_t*)&d->settings);
         return;
     }
     AnswerMemory& last = d->last;

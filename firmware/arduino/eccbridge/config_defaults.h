@@ -117,6 +117,12 @@
 #define ECCB_WATCHDOG_MS 500
 #endif
 
+// ---- Telemetry ------------------------------------------------------------------------------------
+// Telemetry rate at boot, Hz (0 = off until SET_TELEMETRY).
+#ifndef ECCB_TELEMETRY_HZ
+#define ECCB_TELEMETRY_HZ 0
+#endif
+
 // ---- Diagnostics ----------------------------------------------------------------------------------
 // 1: D13 shows the control tick (high while a tick runs) instead of the fault LED, for timing the
 // loop with a scope or in simavr (duty cycle of the pin = CPU share).

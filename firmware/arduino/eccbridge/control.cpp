@@ -1,11 +1,24 @@
 // Speed estimate, wheel angle, PID and tick scheduler (see control.h). Plain C++.
 #include "control.h"
 
+#include <string.h>
+
 __attribute__((noinline)) float eccb_clampf(float v, float lo, float hi) {
     return v < lo ? lo : (v > hi ? hi : v);
 }
 
 __attribute__((noinline)) bool eccb_finite(float v) { return (v - v) == 0.0f; }
+
+int8_t eccb_gains_check(const uint8_t* p, uint8_t n) {
+    for (uint8_t k = 0; k < n; ++k) {
+        float g;
+        memcpy(&g, p + 4 * k, 4);
+        if (!eccb_finite(g) || g < 0.0f) {
+            return (int8_t)k;
+        }
+    }
+    return -1;
+}
 
 uint8_t eccb_pwm8(float v) {
     const uint32_t b = eccb_bits(v) & 0x7FFFFFFFUL;  // |v|
@@ -47,13 +60,26 @@ __attribute__((noinline)) void SpeedEstimator::update(int32_t raw) {
     idx = (uint8_t)(idx + 1 >= ECCB_SPEED_WINDOW ? 0 : idx + 1);
 }
 
-__attribute__((noinline)) void WheelAngle::update(int32_t count) {
+void CountScale::set(uint16_t counts_per_rev) {
+    cpr = counts_per_rev;
+    const float c = (float)counts_per_rev;
+    rad_per_count = ECCB_TWO_PI / c;
+    speed_scale = ECCB_TWO_PI * (float)ECCB_CONTROL_RATE_HZ / (c * (float)ECCB_SPEED_WINDOW);
+    counts_per_rad_s = 1.0f / speed_scale;
+}
+
+void WheelAngle::rescale(uint16_t cpr) {
+    const int32_t m = last % (int32_t)cpr;  // toward zero in C++: then into [0, cpr)
+    pos = (uint16_t)(m < 0 ? m + cpr : m);
+}
+
+__attribute__((noinline)) void WheelAngle::update(int32_t count, uint16_t counts_per_rev) {
     const int32_t delta = (int32_t)((uint32_t)count - (uint32_t)last);
     last = count;
     if (delta == 0) {
         return;
     }
-    const int32_t cpr = ECCB_ENCODER_CPR;
+    const int32_t cpr = counts_per_rev;
     int32_t p = (int32_t)pos + delta;
     while (p >= cpr) {
         p -= cpr;
@@ -131,17 +157,19 @@ float q24_float(int32_t u) {
 
 }  // namespace
 
-__attribute__((noinline)) int32_t Pid::q8_counts(float v) {
-    const float c = v * (ECCB_COUNTS_PER_RAD_S * 256.0f);
+__attribute__((noinline)) int32_t Pid::q8_counts(float v) const {
+    const float c = v * q8_per_rad_s;
     return (int32_t)(c >= 0.0f ? c + 0.5f : c - 0.5f);
 }
 
-void Pid::set_gains(const PidGains& g) {
+void Pid::set_gains(const PidGains& g, const CountScale& s) {
     kp = g.kp;
     kff = g.kff;
-    kd_c = (g.kd * ECCB_RATE_HZ) * ECCB_SPEED_SCALE;
-    kp_q = gain_q(g.kp * (ECCB_SPEED_SCALE * 262144.0f));                 // * 2^18
-    ki_q = gain_q((g.ki * ECCB_DT) * (ECCB_SPEED_SCALE * 4194304.0f));    // * 2^22
+    const float scale = s.speed_scale;
+    q8_per_rad_s = s.counts_per_rad_s * 256.0f;
+    kd_c = (g.kd * ECCB_RATE_HZ) * scale;
+    kp_q = gain_q(g.kp * (scale * 262144.0f));                 // * 2^18
+    ki_q = gain_q((g.ki * ECCB_DT) * (scale * 4194304.0f));    // * 2^22
     kp_lim = gain_lim(kp_q);
     ki_lim = gain_lim(ki_q);
     sp_valid = false;  // kff changed: kff * sp must be recomputed

@@ -14,16 +14,21 @@
 
 static const float ECCB_TWO_PI = 6.28318530718f;
 
-// The tick period and the count-to-angle factor, fixed at compile time so that the compiler folds
-// them into constants (no RAM, no run-time division).
+// The tick period, fixed at compile time so that the compiler folds it into constants.
 static const float ECCB_RATE_HZ = (float)ECCB_CONTROL_RATE_HZ;
 static const float ECCB_DT = 1.0f / (float)ECCB_CONTROL_RATE_HZ;
-static const float ECCB_RAD_PER_COUNT = ECCB_TWO_PI / (float)ECCB_ENCODER_CPR;
-// Speed estimate: rad/s per count of difference over the window.
-static const float ECCB_SPEED_SCALE =
-    ECCB_TWO_PI * (float)ECCB_CONTROL_RATE_HZ / ((float)ECCB_ENCODER_CPR * (float)ECCB_SPEED_WINDOW);
-// Its inverse: counts of difference over the window per rad/s (the PID's unit of speed).
-static const float ECCB_COUNTS_PER_RAD_S = 1.0f / ECCB_SPEED_SCALE;
+
+// What one encoder count means, for the settings' counts per revolution (docs/protocol.md 3.2):
+// computed once when the counts per revolution change, never per tick (a float division costs
+// ~30 us on the AVR). set() computes exactly the expressions the compiler once folded.
+struct CountScale {
+    uint16_t cpr;            // counts per wheel revolution
+    float rad_per_count;     // 2*pi / cpr
+    float speed_scale;       // the speed estimate's rad/s per count of difference over the window
+    float counts_per_rad_s;  // its inverse: counts of difference per rad/s (the PID's speed unit)
+
+    void set(uint16_t counts_per_rev);
+};
 
 // Out of line on purpose: inlined, each float comparison is a library call plus register moves,
 // and these helpers are used often enough for that to cost flash.
@@ -50,6 +55,9 @@ inline float eccb_clamp1(float v) { return eccb_gt1(v) ? 1.0f : (eccb_ltm1(v) ? 
 uint8_t eccb_pwm8(float v);
 // True for a finite float (not NaN, not +-inf), without libm: NaN - NaN and inf - inf are NaN.
 bool eccb_finite(float v);
+// The index of the first of `n` consecutive little-endian f32 gains at p that is not finite and
+// >= 0 (SET_PID's and the settings' rule), or -1 if all are.
+int8_t eccb_gains_check(const uint8_t* p, uint8_t n);
 
 // Speed from encoder counts over a sliding window: w = (c[k] - c[k-N]) * 2*pi / (cpr * N * dt).
 //
@@ -68,12 +76,12 @@ struct SpeedEstimator {
     int16_t diff;                      // counts over the window at the last update
 
     // `raw` the current count: the history is filled with it, so the estimate starts at 0 (as if
-    // the wheel had been still). ECCB_ENCODER_CPR counts per turn, one update per tick.
+    // the wheel had been still). One update per tick.
     void init(int32_t raw);
     // One tick: the new count in.
     void update(int32_t raw);
-    // The speed estimate, rad/s.
-    float w() const { return diff == 0 ? 0.0f : (float)diff * ECCB_SPEED_SCALE; }
+    // The speed estimate, rad/s (`scale`: CountScale::speed_scale).
+    float w(float scale) const { return diff == 0 ? 0.0f : (float)diff * scale; }
 };
 
 // The wheel's angle in whole counts, 0 <= pos < cpr, tracked incrementally from the (resettable)
@@ -83,14 +91,16 @@ struct SpeedEstimator {
 // counts even for a 65535-count wheel at 40 rad/s), so one add or subtract of cpr normalises it.
 struct WheelAngle {
     int32_t last;   // count at the last update
-    uint16_t pos;   // count mod ECCB_ENCODER_CPR
+    uint16_t pos;   // count mod cpr
 
     void init() {  // count 0, angle 0
         last = 0;
         pos = 0;
     }
-    void update(int32_t count);
-    float rad() const { return (float)pos * ECCB_RAD_PER_COUNT; }
+    void update(int32_t count, uint16_t cpr);
+    // The counts per revolution changed: pos for the count of the last update, modulo the new cpr.
+    void rescale(uint16_t cpr);
+    float rad(const CountScale& s) const { return (float)pos * s.rad_per_count; }
 };
 
 struct PidGains {
@@ -116,8 +126,8 @@ struct PidGains {
 // integer one a few to ~40. Formats:
 //   speed, error   Q8 counts per window (SpeedEstimator::diff * 256; 1 LSB = 0.0008 rad/s)
 //   duty, I, terms Q24 (1.0 = 2^24), int32
-//   kp_q           duty Q26 per Q8 count (kp * ECCB_SPEED_SCALE * 2^18): kp*e = (e*kp_q) >> 2
-//   ki_q           duty Q30 per Q8 count and tick (ki * dt * ECCB_SPEED_SCALE * 2^22): >> 6
+//   kp_q           duty Q26 per Q8 count (kp * speed_scale * 2^18): kp*e = (e*kp_q) >> 2
+//   ki_q           duty Q30 per Q8 count and tick (ki * dt * speed_scale * 2^22): >> 6
 // Products saturate instead of overflowing (the gains may be any finite value >= 0): e*kp_q at
 // +-2^30 (16 duty), e*ki_q at +-2^30 (one full duty per tick); the feed-forward and derivative
 // terms at 16 duty. Since the output is clamped to [-1, 1] and |I| <= 1, a term beyond those
@@ -130,7 +140,8 @@ struct PidGains {
 struct Pid {
     float kp;         // as set (duty per rad/s), for reading back
     float kff;        // duty per rad/s of setpoint
-    float kd_c;       // kd / dt * ECCB_SPEED_SCALE: duty per count per window of change per tick
+    float kd_c;       // kd / dt * speed_scale: duty per count per window of change per tick
+    float q8_per_rad_s;  // counts_per_rad_s * 256: the setpoint's conversion to Q8 counts
     int32_t kp_q;     // see above
     int32_t ki_q;
     int32_t kp_lim;   // |e| above which e * kp_q saturates (2^30 / kp_q)
@@ -146,7 +157,8 @@ struct Pid {
     int32_t ff_q;
     int32_t sp_q;
 
-    void set_gains(const PidGains& g);           // keeps the controller state
+    // Keeps the controller state. `s`: what a count means (the gains act on counts per window).
+    void set_gains(const PidGains& g, const CountScale& s);
     void reset();                                // I = 0, no derivative history
     void start(float duty_in_force, float meas);  // bumpless entry into closed loop; meas rad/s
     // One tick (dt = ECCB_DT): setpoint sp in rad/s, the measurement as the estimator's count
@@ -155,13 +167,13 @@ struct Pid {
     // The same with the measurement in rad/s, rounded to Q8 counts for P and I and unrounded for
     // the derivative: for the host tests, which state their cases in rad/s.
     float update_rad_s(float sp, float meas) {
-        const float meas_c = meas * ECCB_COUNTS_PER_RAD_S;
+        const float meas_c = meas * q8_per_rad_s * (1.0f / 256.0f);
         return update_q(sp, q8_counts(meas), &meas_c);
     }
     float integ_duty() const { return (float)integ * (1.0f / 16777216.0f); }  // I as a duty
 
-    // round(v * ECCB_COUNTS_PER_RAD_S * 256), half away from zero; |v| well below 2^20 rad/s.
-    static int32_t q8_counts(float v);
+    // round(v * q8_per_rad_s), half away from zero; |v| well below 2^20 rad/s.
+    int32_t q8_counts(float v) const;
 
    private:
     // meas_q: Q8 counts per window; meas_c: the same in float if finer than meas_q (host tests),

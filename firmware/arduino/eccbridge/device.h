@@ -14,6 +14,7 @@
 #include "motion.h"
 #include "report.h"
 #include "safety.h"
+#include "settings.h"
 #include "sync.h"
 
 // Receive-side counters owned by the UART driver and the frame decoder (cumulative, wrapping).
@@ -39,6 +40,9 @@ struct Device {
     TickScheduler sched;
     Reporter out;
     SyncOutput sync;
+    SettingsRecord settings;       // the record in force (docs/protocol.md 3.2)
+    SettingsWriter settings_out;   // its background write to EEPROM
+    uint8_t settings_status;       // HELLO_REPLY.settings
     AnswerMemory last;
     int32_t enc_offset[ECCB_N_WHEELS];  // raw count at the last RESET_ENCODERS
     int32_t count[ECCB_N_WHEELS];       // host counts (raw - offset) at the last tick
@@ -59,9 +63,16 @@ struct Device {
     float tel_w[ECCB_N_WHEELS];
 };
 
-// reset_cause: MCUSR-style bits (bit 3 WDRF = hardware watchdog reset).
-void device_init(Device* d, uint32_t now_us,
-                 const int32_t raw[ECCB_N_WHEELS], uint16_t reset_cause);
+// reset_cause: MCUSR-style bits (bit 3 WDRF = hardware watchdog reset); eeprom: the
+// SETTINGS_IMAGE_SIZE bytes at EEPROM address 0 (the settings, settings.h).
+void device_init(Device* d, uint32_t now_us, const int32_t raw[ECCB_N_WHEELS],
+                 uint16_t reset_cause, const uint8_t* eeprom);
+// Puts d->settings in force: counts per revolution, gains, host watchdog (not the telemetry rate,
+// which is the boot rate). The polarities are read by the sketch's drivers every tick.
+void device_apply_settings(Device* d);
+// With the EEPROM ready at now_us and a write pending (d->settings_out.busy()): the next byte to
+// write (true), or false when the record is stored (EVENT(SETTINGS_SAVED) queued).
+bool device_settings_write(Device* d, uint32_t now_us, uint8_t* addr, uint8_t* value);
 // Queues EVENT(BOOT) (the sketch calls it once, when ready).
 void device_boot_event(Device* d, uint32_t now_us);
 // Bookkeeping after the ESTOP latch was set (by the receive interrupt or the parser): EVENT(ESTOP)

@@ -6,6 +6,8 @@
 //   serial       UART rings, real-time ESTOP   encoders    quadrature interrupts
 //   motors       H-bridge outputs              board       reset cause, AVR watchdog, LEDs
 //   sync         the camera's sync LED pattern (plain C++, host-tested)
+//   settings     the settings record: defaults, checks, migration, writer (plain C++, host-tested);
+//                storage: its EEPROM (reading at boot, writing in the background)
 //   control      speed estimate, PID, tick scheduler (plain C++, host-tested)
 //   profile      profile tables and executor   (plain C++, host-tested)
 //   safety.h     host watchdog, e-stop latch   (plain C++, host-tested)
@@ -22,6 +24,7 @@
 #include "motors.h"
 #include "protocol.h"
 #include "serial.h"
+#include "storage.h"
 
 static Device g_dev;
 static ProtoDecoder g_dec;
@@ -33,8 +36,10 @@ void setup() {
     board_sync_init();
     encoders_init();
     int32_t raw[ECCB_N_WHEELS];
-    encoders_read(raw);
-    device_init(&g_dev, micros(), raw, cause);
+    encoders_read(raw, &g_dev.settings.enc0_reverse);  // all zero before the settings: no matter
+    uint8_t eeprom[SETTINGS_IMAGE_SIZE];
+    storage_read(eeprom);
+    device_init(&g_dev, micros(), raw, cause, eeprom);
     serial_init(ECCB_BAUD, &g_dev.estop);
     board_wdt_start();
     device_boot_event(&g_dev, micros());
@@ -51,14 +56,15 @@ void loop() {
         board_led(true);
 #endif
         int32_t raw[ECCB_N_WHEELS];
-        encoders_read(raw);
+        encoders_read(raw, &g_dev.settings.enc0_reverse);
         LinkStats link = {0, 0};  // read by telemetry ticks only
         if (device_telemetry_due(&g_dev)) {
             link.rx_errors = (uint16_t)g_dec.errors();
             link.rx_overflows = serial_rx_overflows();
         }
         device_tick(&g_dev, now, raw, link);
-        motors_apply(g_dev.motion.w[0].duty_out, g_dev.motion.w[1].duty_out, g_dev.estop);
+        motors_apply(g_dev.motion.w[0].duty_out, g_dev.motion.w[1].duty_out, g_dev.estop,
+                     &g_dev.settings.motor0_reverse);
         g_dev.sched.finish(micros() - now);
 #if ECCB_TICK_PIN
         board_led(false);
@@ -75,7 +81,7 @@ void loop() {
         ProtoFrame frame;  // on the stack: only live while one frame is handled
         if (g_dec.push((uint8_t)c, &frame)) {
             int32_t raw[ECCB_N_WHEELS];
-            encoders_read(raw);
+            encoders_read(raw, &g_dev.settings.enc0_reverse);
             commands_handle(&g_dev, frame, micros(), raw);
             break;
         }
@@ -93,6 +99,7 @@ void loop() {
     if (!serial_rx_pending()) {
         device_service_estop(&g_dev, micros());
     }
+    storage_service(&g_dev);
     g_dev.out.flush_events();
 
 #if !ECCB_TICK_PIN

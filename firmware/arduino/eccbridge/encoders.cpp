@@ -22,13 +22,14 @@ int32_t g_raw[ECCB_N_WHEELS];
 
 const int8_t k_quad[16] PROGMEM = ECCB_QUAD_TABLE_INIT;
 
-// One decoding step of wheel 0 / 1 to the new channel state `s`. Forced inline: a call from an
+// One decoding step of wheel 0 / 1 to the new channel state `s`, in the wiring's direction (the
+// settings' polarity is applied when the counts are read). Forced inline: a call from an
 // interrupt would make it save every call-clobbered register.
-inline void step(uint8_t i, uint8_t s, bool reverse) __attribute__((always_inline));
-inline void step(uint8_t i, uint8_t s, bool reverse) {
+inline void step(uint8_t i, uint8_t s) __attribute__((always_inline));
+inline void step(uint8_t i, uint8_t s) {
     const int8_t d = (int8_t)pgm_read_byte(&k_quad[(uint8_t)((uint8_t)(g_state[i] << 2) | s)]);
     g_state[i] = s;
-    g_acc[i] = (int16_t)(reverse ? g_acc[i] - d : g_acc[i] + d);
+    g_acc[i] = (int16_t)(g_acc[i] + d);
 }
 
 }  // namespace
@@ -41,18 +42,18 @@ inline void step(uint8_t i, uint8_t s, bool reverse) {
 // PCINT2). The C they replace (the port read once per edge: both channels of a state come from
 // the same instant; PCINT2 serves channel B of both wheels, PD4 and PD7, and steps only a wheel
 // whose state changed, an unchanged one would step by 0):
-//     ISR(INT0_vect) { const uint8_t p = PIND; step(0, ENC0_STATE(p), ECCB_ENC0_REVERSE); }
-//     ISR(INT1_vect) { const uint8_t p = PIND; step(1, ENC1_STATE(p), ECCB_ENC1_REVERSE); }
+//     ISR(INT0_vect) { const uint8_t p = PIND; step(0, ENC0_STATE(p)); }
+//     ISR(INT1_vect) { const uint8_t p = PIND; step(1, ENC1_STATE(p)); }
 //     ISR(PCINT2_vect) {
 //         const uint8_t p = PIND;
 //         const uint8_t s0 = ENC0_STATE(p), s1 = ENC1_STATE(p);
-//         if (s0 != g_state[0]) step(0, s0, ECCB_ENC0_REVERSE);
-//         if (s1 != g_state[1]) step(1, s1, ECCB_ENC1_REVERSE);
+//         if (s0 != g_state[0]) step(0, s0);
+//         if (s1 != g_state[1]) step(1, s1);
 //     }
 // Registers: r24 the new state s, r30 the old one; ECCB_ENC_STEP leaves r24, r25, r30, r31
-// clobbered. The table entry d (-1, 0, 1) is sign-extended into r31 and added to (subtracted
-// from, reversed) the 16-bit accumulator.
-#define ECCB_ENC_STEP(st, acc, rev)          \
+// clobbered. The table entry d (-1, 0, 1) is sign-extended into r31 and added to the 16-bit
+// accumulator.
+#define ECCB_ENC_STEP(st, acc)               \
     "lsl r30\n\t"                            \
     "lsl r30\n\t"                            \
     "or r30, r24\n\t"                        \
@@ -66,21 +67,15 @@ inline void step(uint8_t i, uint8_t s, bool reverse) {
     "sbc r31, r31\n\t"                       \
     "lds r24, %[" acc "]\n\t"                \
     "lds r25, %[" acc "]+1\n\t"              \
-    ".if %[" rev "]\n\t"                     \
-    "sub r24, r30\n\t"                       \
-    "sbc r25, r31\n\t"                       \
-    ".else\n\t"                              \
     "add r24, r30\n\t"                       \
     "adc r25, r31\n\t"                       \
-    ".endif\n\t"                             \
     "sts %[" acc "]+1, r25\n\t"              \
     "sts %[" acc "], r24\n\t"
 
 #define ECCB_ENC_OPERANDS                                                                     \
     [sreg] "I"(_SFR_IO_ADDR(SREG)), [pin] "I"(_SFR_IO_ADDR(PIND)), [tab] "i"(k_quad),         \
         [st0] "i"(&g_state[0]), [st1] "i"(&g_state[1]), [acc0] "i"(&g_acc[0]),               \
-        [acc1] "i"(&g_acc[1]), [rev0] "n"(ECCB_ENC0_REVERSE ? 1 : 0),                         \
-        [rev1] "n"(ECCB_ENC1_REVERSE ? 1 : 0)
+        [acc1] "i"(&g_acc[1])
 
 // Wheel 0: A = PD2 (state bit 1), B = PD4 (bit 0).
 ISR(INT0_vect, ISR_NAKED) {
@@ -98,7 +93,7 @@ ISR(INT0_vect, ISR_NAKED) {
         "bst r30, 4\n\t"
         "bld r24, 0\n\t"
         "lds r30, %[st0]\n\t"
-        ECCB_ENC_STEP("st0", "acc0", "rev0")
+        ECCB_ENC_STEP("st0", "acc0")
         "pop r31\n\t"
         "pop r30\n\t"
         "pop r25\n\t"
@@ -125,7 +120,7 @@ ISR(INT1_vect, ISR_NAKED) {
         "bst r30, 7\n\t"
         "bld r24, 0\n\t"
         "lds r30, %[st1]\n\t"
-        ECCB_ENC_STEP("st1", "acc1", "rev1")
+        ECCB_ENC_STEP("st1", "acc1")
         "pop r31\n\t"
         "pop r30\n\t"
         "pop r25\n\t"
@@ -154,7 +149,7 @@ ISR(PCINT2_vect, ISR_NAKED) {
         "lds r30, %[st0]\n\t"
         "cp r24, r30\n\t"
         "breq 1f\n\t"
-        ECCB_ENC_STEP("st0", "acc0", "rev0")
+        ECCB_ENC_STEP("st0", "acc0")
         "1:\n\t"
         "mov r24, r23\n\t"
         "lsr r24\n\t"
@@ -165,7 +160,7 @@ ISR(PCINT2_vect, ISR_NAKED) {
         "lds r30, %[st1]\n\t"
         "cp r24, r30\n\t"
         "breq 2f\n\t"
-        ECCB_ENC_STEP("st1", "acc1", "rev1")
+        ECCB_ENC_STEP("st1", "acc1")
         "2:\n\t"
         "pop r31\n\t"
         "pop r30\n\t"
@@ -179,9 +174,9 @@ ISR(PCINT2_vect, ISR_NAKED) {
 
 #elif defined(ECCB_CPU_MEGA)
 
-ISR(INT4_vect) { step(0, ENC0_STATE_M(), ECCB_ENC0_REVERSE); }
+ISR(INT4_vect) { step(0, ENC0_STATE_M()); }
 ISR(INT3_vect, ISR_ALIASOF(INT4_vect));
-ISR(INT5_vect) { step(1, ENC1_STATE_M(), ECCB_ENC1_REVERSE); }
+ISR(INT5_vect) { step(1, ENC1_STATE_M()); }
 ISR(INT2_vect, ISR_ALIASOF(INT5_vect));
 
 #endif
@@ -238,7 +233,7 @@ void encoders_init() {
     }
 }
 
-void encoders_read(int32_t raw[ECCB_N_WHEELS]) {
+void encoders_read(int32_t raw[ECCB_N_WHEELS], const uint8_t reverse[ECCB_N_WHEELS]) {
     int16_t acc[ECCB_N_WHEELS];
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         acc[0] = g_acc[0];
@@ -247,7 +242,8 @@ void encoders_read(int32_t raw[ECCB_N_WHEELS]) {
         g_acc[1] = 0;
     }
     for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
-        g_raw[i] = (int32_t)((uint32_t)g_raw[i] + (uint32_t)(int32_t)acc[i]);  // wraps at 2^32
+        const int16_t d = reverse[i] ? (int16_t)-acc[i] : acc[i];  // |acc| < 2^15 (see above)
+        g_raw[i] = (int32_t)((uint32_t)g_raw[i] + (uint32_t)(int32_t)d);  // wraps at 2^32
         raw[i] = g_raw[i];
     }
 }

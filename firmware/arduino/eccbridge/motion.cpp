@@ -8,14 +8,14 @@ void Motion::init(const int32_t raw[ECCB_N_WHEELS]) {
     // (IEEE 754 0.0f is all zero bits).
     memset(w, 0, sizeof w);
     for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
-        Wheel& h = w[i];
-        PidGains g;
-        g.kp = ECCB_PID_KP;
-        g.ki = ECCB_PID_KI;
-        g.kd = ECCB_PID_KD;
-        g.kff = ECCB_PID_KFF;
-        h.pid.set_gains(g);
-        h.est.init(raw[i]);
+        w[i].est.init(raw[i]);
+    }
+}
+
+void Motion::set_counts_per_rev(uint16_t cpr) {
+    scale.set(cpr);
+    for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
+        w[i].angle.rescale(cpr);
     }
 }
 
@@ -29,7 +29,7 @@ void Motion::abort_profile(uint8_t i, EventQueue* q, uint32_t t_us) {
 void Motion::enter_closed(uint8_t i) {
     Wheel& h = w[i];
     if (!h.closed) {
-        h.pid.start(h.duty_out, h.est.w());
+        h.pid.start(h.duty_out, h.est.w(scale.speed_scale));
         h.closed = true;
     }
 }
@@ -101,10 +101,10 @@ __attribute__((noinline)) void Motion::tick(const int32_t raw[ECCB_N_WHEELS],
     for (uint8_t i = 0; i < ECCB_N_WHEELS; ++i) {
         Wheel& h = w[i];
         h.est.update(raw[i]);
-        h.angle.update(count[i]);
+        h.angle.update(count[i], scale.cpr);
         if (h.mode == MODE_PROFILE && h.run.running) {
             float v;
-            const bool more = profile_step(&h.run, h.table, h.angle.rad(), &v);
+            const bool more = profile_step(&h.run, h.table, h.angle.rad(scale), &v);
             if (h.closed) {
                 h.setpoint = v;
             } else {

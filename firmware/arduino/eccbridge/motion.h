@@ -38,9 +38,14 @@ struct Wheel {
 
 struct Motion {
     Wheel w[ECCB_N_WHEELS];
+    CountScale scale;  // both wheels' encoders (the settings' counts_per_rev)
 
-    // raw: the never-reset counts now (speed); the host's counts start at 0 (angle 0).
+    // raw: the never-reset counts now (speed); the host's counts start at 0 (angle 0). The
+    // device sets the counts per revolution and the gains next (device_apply_settings).
     void init(const int32_t raw[ECCB_N_WHEELS]);
+    // New counts per revolution: the angles follow; the gains must be set again after (they
+    // act on counts per speed window).
+    void set_counts_per_rev(uint16_t cpr);
 
     // Commands (arguments already validated). Events go to q with time t_us.
     void set_duty(uint8_t i, float duty, EventQueue* q, uint32_t t_us);
@@ -51,7 +56,7 @@ struct Motion {
             idle(i, q, t_us);
         }
     }
-    void set_gains(uint8_t i, const PidGains& g) { w[i].pid.set_gains(g); }
+    void set_gains(uint8_t i, const PidGains& g) { w[i].pid.set_gains(g, scale); }
     // PROFILE_BEGIN: aborts a profile running on the wheel (which goes idle), new empty table.
     void begin_profile(uint8_t i, uint8_t kind, uint8_t n_points, uint8_t options,
                        float duration_s, EventQueue* q, uint32_t t_us);

@@ -81,11 +81,11 @@ void motors_init() {
     ECCB_OUT_HIGH(STBY_PORT, STBY_BIT);  // driver enabled; the outputs stay off until commanded
 }
 
-void motors_apply(float duty0, float duty1, const EstopLatch& estop) {
+void motors_apply(float duty0, float duty1, const EstopLatch& estop, const uint8_t reverse[2]) {
     int8_t d0;
     int8_t d1;
-    const uint8_t p0 = to_pwm(duty0, ECCB_MOTOR0_REVERSE, &d0);
-    const uint8_t p1 = to_pwm(duty1, ECCB_MOTOR1_REVERSE, &d1);
+    const uint8_t p0 = to_pwm(duty0, reverse[0] != 0, &d0);
+    const uint8_t p1 = to_pwm(duty1, reverse[1] != 0, &d1);
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
         if (estop.is_latched()) {
             all_off();

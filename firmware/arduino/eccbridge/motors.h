@@ -12,8 +12,9 @@
 #include "safety.h"
 
 void motors_init();
-// Duties in [-1, 1] (positive = phi increasing); PWM = round(|duty| * 255), 8 bits.
-void motors_apply(float duty0, float duty1, const EstopLatch& estop);
+// Duties in [-1, 1] (positive = phi increasing); PWM = round(|duty| * 255), 8 bits. reverse[i]
+// 1 drives motor i the other way (the settings' motor0_reverse, motor1_reverse).
+void motors_apply(float duty0, float duty1, const EstopLatch& estop, const uint8_t reverse[2]);
 // Everything off and STBY low, now. Safe in an interrupt (and with interrupts enabled).
 void motors_kill_from_isr();
 

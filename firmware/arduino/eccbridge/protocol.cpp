@@ -44,9 +44,11 @@ uint16_t crc16_ccitt_update(uint16_t crc, uint8_t byte) {
     return (uint16_t)(((uint16_t)hi << 8) | lo);
 }
 
-uint16_t crc16_ccitt(const uint8_t* data, size_t n) {
-    uint8_t hi = 0xFF;
-    uint8_t lo = 0xFF;
+uint16_t crc16_ccitt(const uint8_t* data, size_t n) { return crc16_ccitt_continue(0xFFFF, data, n); }
+
+uint16_t crc16_ccitt_continue(uint16_t crc, const uint8_t* data, size_t n) {
+    uint8_t hi = (uint8_t)(crc >> 8);
+    uint8_t lo = (uint8_t)crc;
     for (const uint8_t* end = data + n; data != end; ++data) {
         crc_step(&hi, &lo, *data);
     }

@@ -74,6 +74,8 @@ float proto_get_f32(const uint8_t* p);
 
 uint16_t crc16_ccitt_update(uint16_t crc, uint8_t byte);
 uint16_t crc16_ccitt(const uint8_t* data, size_t n);
+// The CRC `crc` of earlier bytes, continued over `n` more.
+uint16_t crc16_ccitt_continue(uint16_t crc, const uint8_t* data, size_t n);
 
 // ---------------------------------------------------------------------------------------------
 // COBS for blocks shorter than 254 bytes (every frame of this protocol).

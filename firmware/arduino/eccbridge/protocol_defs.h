@@ -19,7 +19,7 @@
 // Limits
 
 static const uint16_t PROTOCOL_VERSION = 2;  // HELLO.protocol_version of this table.
-static const uint32_t SCHEMA_HASH = 0x428E57A1UL;  // CRC-32 of the schema text (section 7).
+static const uint32_t SCHEMA_HASH = 0x2224BC3EUL;  // CRC-32 of the schema text (section 7).
 static const uint8_t PROTO_HEADER_SIZE = 4;  // type, flags, seq (u16)
 static const uint8_t PROTO_CRC_SIZE = 2;  // CRC-16, little-endian
 static const uint8_t PROTO_MIN_RAW = 6;  // header + CRC, empty payload
@@ -33,6 +33,8 @@ static const uint16_t WATCHDOG_MAX_MS = 10000;  // SET_WATCHDOG's upper bound
 static const uint8_t SYNC_MIN_TICKS = 50;  // shortest sync interval, ticks
 static const uint8_t SYNC_SPAN_MASK = 127;  // sync interval: min + (x & mask)
 static const uint16_t SYNC_BOOT_STATE = 0xACE1;  // sync generator after boot
+static const uint16_t COUNTS_PER_REV_MIN = 4;  // settings: fewest counts/rev
+static const uint8_t SETTINGS_VERSION = 1;  // the settings record's layout
 
 // ---------------------------------------------------------------------------------------------
 // Enums
@@ -54,11 +56,15 @@ enum ProtoType {
     MSG_PROFILE_DATA = 0x0D,
     MSG_PROFILE_START = 0x0E,
     MSG_SET_SYNC = 0x0F,
+    MSG_GET_SETTINGS = 0x10,
+    MSG_SET_SETTINGS = 0x11,
+    MSG_RESET_SETTINGS = 0x12,
     MSG_HELLO_REPLY = 0x40,
     MSG_ACK = 0x41,
     MSG_NACK = 0x42,
     MSG_TELEMETRY = 0x43,
     MSG_EVENT = 0x44,
+    MSG_SETTINGS = 0x45,
     MSG_GROUND_TRUTH = 0x70
 };
 
@@ -106,7 +112,8 @@ enum ProtoEvent {
     EV_ESTOP_CLEARED = 4,
     EV_PROFILE_DONE = 5,
     EV_PROFILE_ABORTED = 6,
-    EV_SYNC_EDGE = 7
+    EV_SYNC_EDGE = 7,
+    EV_SETTINGS_SAVED = 8
 };
 
 // HELLO_REPLY.board ids.
@@ -124,6 +131,7 @@ static const uint32_t CAP_GROUND_TRUTH = 0x00000008UL;
 static const uint32_t CAP_HW_WATCHDOG = 0x00000010UL;
 static const uint32_t CAP_RT_ESTOP = 0x00000020UL;
 static const uint32_t CAP_SYNC_OUTPUT = 0x00000040UL;
+static const uint32_t CAP_SETTINGS = 0x00000080UL;
 
 // Wheel mask bits (mask fields).
 static const uint8_t MASK_WHEEL0 = 0x01;
@@ -141,6 +149,14 @@ enum ProtoProfileKind {
 // PROFILE_BEGIN.options bits.
 static const uint8_t PO_REPEAT = 0x01;
 static const uint8_t PO_HOLD = 0x02;
+
+// HELLO_REPLY.settings.
+enum ProtoSettingsStatus {
+    SETTINGS_STORED = 0,
+    SETTINGS_MIGRATED = 1,
+    SETTINGS_BLANK = 2,
+    SETTINGS_CORRUPT = 3
+};
 
 // ---------------------------------------------------------------------------------------------
 // Payload sizes in bytes, per type
@@ -160,11 +176,15 @@ static const uint8_t PL_PROFILE_BEGIN = 8;
 static const uint8_t PL_PROFILE_DATA = 52;
 static const uint8_t PL_PROFILE_START = 1;
 static const uint8_t PL_SET_SYNC = 3;
-static const uint8_t PL_HELLO_REPLY = 30;
+static const uint8_t PL_GET_SETTINGS = 0;
+static const uint8_t PL_SET_SETTINGS = 54;
+static const uint8_t PL_RESET_SETTINGS = 0;
+static const uint8_t PL_HELLO_REPLY = 31;
 static const uint8_t PL_ACK = 8;
 static const uint8_t PL_NACK = 8;
 static const uint8_t PL_TELEMETRY = 48;
 static const uint8_t PL_EVENT = 8;
+static const uint8_t PL_SETTINGS = 56;
 static const uint8_t PL_GROUND_TRUTH = 52;
 
 // ---------------------------------------------------------------------------------------------
@@ -204,6 +224,23 @@ static const uint8_t N_PROFILE_DATA_POINTS = 6;
 static const uint8_t OFF_PROFILE_START_MASK = 0;
 static const uint8_t OFF_SET_SYNC_ENABLE = 0;
 static const uint8_t OFF_SET_SYNC_SEED = 1;
+static const uint8_t OFF_SET_SETTINGS_COUNTS_PER_REV = 0;
+static const uint8_t OFF_SET_SETTINGS_ENC0_REVERSE = 2;
+static const uint8_t OFF_SET_SETTINGS_ENC1_REVERSE = 3;
+static const uint8_t OFF_SET_SETTINGS_MOTOR0_REVERSE = 4;
+static const uint8_t OFF_SET_SETTINGS_MOTOR1_REVERSE = 5;
+static const uint8_t OFF_SET_SETTINGS_WATCHDOG_MS = 6;
+static const uint8_t OFF_SET_SETTINGS_TELEMETRY_HZ = 8;
+static const uint8_t OFF_SET_SETTINGS_KP0 = 10;
+static const uint8_t OFF_SET_SETTINGS_KI0 = 14;
+static const uint8_t OFF_SET_SETTINGS_KD0 = 18;
+static const uint8_t OFF_SET_SETTINGS_KFF0 = 22;
+static const uint8_t OFF_SET_SETTINGS_KP1 = 26;
+static const uint8_t OFF_SET_SETTINGS_KI1 = 30;
+static const uint8_t OFF_SET_SETTINGS_KD1 = 34;
+static const uint8_t OFF_SET_SETTINGS_KFF1 = 38;
+static const uint8_t OFF_SET_SETTINGS_NAME = 42;
+static const uint8_t N_SET_SETTINGS_NAME = 12;
 static const uint8_t OFF_HELLO_REPLY_HELLO_SEQ = 0;
 static const uint8_t OFF_HELLO_REPLY_PROTOCOL_VERSION = 2;
 static const uint8_t OFF_HELLO_REPLY_SCHEMA_HASH = 4;
@@ -219,6 +256,7 @@ static const uint8_t OFF_HELLO_REPLY_MAX_TELEMETRY_HZ = 18;
 static const uint8_t OFF_HELLO_REPLY_WATCHDOG_MS = 20;
 static const uint8_t OFF_HELLO_REPLY_BAUD = 22;
 static const uint8_t OFF_HELLO_REPLY_CAPABILITIES = 26;
+static const uint8_t OFF_HELLO_REPLY_SETTINGS = 30;
 static const uint8_t OFF_ACK_CMD_SEQ = 0;
 static const uint8_t OFF_ACK_CMD_TYPE = 2;
 static const uint8_t OFF_ACK_RESERVED = 3;
@@ -248,6 +286,24 @@ static const uint8_t OFF_EVENT_T_US = 0;
 static const uint8_t OFF_EVENT_EVENT = 4;
 static const uint8_t OFF_EVENT_WHEEL = 5;
 static const uint8_t OFF_EVENT_DETAIL = 6;
+static const uint8_t OFF_SETTINGS_CMD_SEQ = 0;
+static const uint8_t OFF_SETTINGS_COUNTS_PER_REV = 2;
+static const uint8_t OFF_SETTINGS_ENC0_REVERSE = 4;
+static const uint8_t OFF_SETTINGS_ENC1_REVERSE = 5;
+static const uint8_t OFF_SETTINGS_MOTOR0_REVERSE = 6;
+static const uint8_t OFF_SETTINGS_MOTOR1_REVERSE = 7;
+static const uint8_t OFF_SETTINGS_WATCHDOG_MS = 8;
+static const uint8_t OFF_SETTINGS_TELEMETRY_HZ = 10;
+static const uint8_t OFF_SETTINGS_KP0 = 12;
+static const uint8_t OFF_SETTINGS_KI0 = 16;
+static const uint8_t OFF_SETTINGS_KD0 = 20;
+static const uint8_t OFF_SETTINGS_KFF0 = 24;
+static const uint8_t OFF_SETTINGS_KP1 = 28;
+static const uint8_t OFF_SETTINGS_KI1 = 32;
+static const uint8_t OFF_SETTINGS_KD1 = 36;
+static const uint8_t OFF_SETTINGS_KFF1 = 40;
+static const uint8_t OFF_SETTINGS_NAME = 44;
+static const uint8_t N_SETTINGS_NAME = 12;
 static const uint8_t OFF_GROUND_TRUTH_T_US = 0;
 static const uint8_t OFF_GROUND_TRUTH_X_M = 4;
 static const uint8_t OFF_GROUND_TRUTH_Y_M = 8;
@@ -336,6 +392,25 @@ struct MsgSetSync {
     uint16_t seed;
 };
 
+struct MsgSetSettings {
+    uint16_t counts_per_rev;
+    uint8_t enc0_reverse;
+    uint8_t enc1_reverse;
+    uint8_t motor0_reverse;
+    uint8_t motor1_reverse;
+    uint16_t watchdog_ms;
+    uint16_t telemetry_hz;
+    float kp0;
+    float ki0;
+    float kd0;
+    float kff0;
+    float kp1;
+    float ki1;
+    float kd1;
+    float kff1;
+    uint8_t name[N_SET_SETTINGS_NAME];
+};
+
 struct MsgHelloReply {
     uint16_t hello_seq;
     uint16_t protocol_version;
@@ -352,6 +427,7 @@ struct MsgHelloReply {
     uint16_t watchdog_ms;
     uint32_t baud;
     uint32_t capabilities;
+    uint8_t settings;
 };
 
 struct MsgAck {
@@ -395,6 +471,26 @@ struct MsgEvent {
     uint16_t detail;
 };
 
+struct MsgSettings {
+    uint16_t cmd_seq;
+    uint16_t counts_per_rev;
+    uint8_t enc0_reverse;
+    uint8_t enc1_reverse;
+    uint8_t motor0_reverse;
+    uint8_t motor1_reverse;
+    uint16_t watchdog_ms;
+    uint16_t telemetry_hz;
+    float kp0;
+    float ki0;
+    float kd0;
+    float kff0;
+    float kp1;
+    float ki1;
+    float kd1;
+    float kff1;
+    uint8_t name[N_SETTINGS_NAME];
+};
+
 struct MsgGroundTruth {
     uint32_t t_us;
     float x_m;
@@ -413,14 +509,43 @@ struct MsgGroundTruth {
     uint16_t reserved2;
 };
 
+// Packed structs of a wire layout, for messages whose payload the firmware keeps as it is: on the
+// AVR and on the hosts it is tested on (little-endian, IEEE 754 binary32, checked below) these
+// bytes are the payload's.
+#if __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
+#error "the packed wire-layout structs need a little-endian target"
+#endif
+
+struct __attribute__((packed)) PackedSetSettings {
+    uint16_t counts_per_rev;
+    uint8_t enc0_reverse;
+    uint8_t enc1_reverse;
+    uint8_t motor0_reverse;
+    uint8_t motor1_reverse;
+    uint16_t watchdog_ms;
+    uint16_t telemetry_hz;
+    float kp0;
+    float ki0;
+    float kd0;
+    float kff0;
+    float kp1;
+    float ki1;
+    float kd1;
+    float kff1;
+    uint8_t name[N_SET_SETTINGS_NAME];
+};
+
 // ---------------------------------------------------------------------------------------------
 // Layout checks
 
 // A member m holds a wire type's values exactly: its size, and signed or not (an integer
 // type turns 0.5 into 0).
-#define PROTO_IS_UNSIGNED(m, n) (sizeof(m) == (n) && (decltype(m))-1 > 0)
-#define PROTO_IS_SIGNED(m, n) (sizeof(m) == (n) && (decltype(m))-1 < 0)
-#define PROTO_IS_F32(m) (sizeof(m) == 4 && (decltype(m))0.5f != 0)
+template <typename T> struct ProtoValue { typedef T type; };  // decltype's T& -> T
+template <typename T> struct ProtoValue<T&> { typedef T type; };
+#define PROTO_T(m) ProtoValue<decltype(m)>::type
+#define PROTO_IS_UNSIGNED(m, n) (sizeof(m) == (n) && (PROTO_T(m))-1 > 0)
+#define PROTO_IS_SIGNED(m, n) (sizeof(m) == (n) && (PROTO_T(m))-1 < 0)
+#define PROTO_IS_F32(m) (sizeof(m) == 4 && (PROTO_T(m))0.5f != 0)
 static_assert(sizeof(float) == 4, "f32 fields need a 32-bit float");
 static_assert(PROTO_IS_F32(ProtoPoint::x), "ProtoPoint::x is not f32");
 static_assert(PROTO_IS_F32(ProtoPoint::y), "ProtoPoint::y is not f32");
@@ -512,6 +637,43 @@ static_assert(OFF_SET_SYNC_SEED == OFF_SET_SYNC_ENABLE + 1, "SET_SYNC.seed");
 static_assert(PROTO_IS_UNSIGNED(MsgSetSync::seed, 2), "MsgSetSync::seed is not u16");
 static_assert(PL_SET_SYNC == OFF_SET_SYNC_SEED + 2, "SET_SYNC: payload size");
 static_assert(PL_SET_SYNC <= PROTO_MAX_PAYLOAD, "SET_SYNC: payload too large");
+static_assert(PL_GET_SETTINGS == 0, "GET_SETTINGS: no payload");
+static_assert(OFF_SET_SETTINGS_COUNTS_PER_REV == 0, "SET_SETTINGS.counts_per_rev");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::counts_per_rev, 2), "MsgSetSettings::counts_per_rev is not u16");
+static_assert(OFF_SET_SETTINGS_ENC0_REVERSE == OFF_SET_SETTINGS_COUNTS_PER_REV + 2, "SET_SETTINGS.enc0_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::enc0_reverse, 1), "MsgSetSettings::enc0_reverse is not u8");
+static_assert(OFF_SET_SETTINGS_ENC1_REVERSE == OFF_SET_SETTINGS_ENC0_REVERSE + 1, "SET_SETTINGS.enc1_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::enc1_reverse, 1), "MsgSetSettings::enc1_reverse is not u8");
+static_assert(OFF_SET_SETTINGS_MOTOR0_REVERSE == OFF_SET_SETTINGS_ENC1_REVERSE + 1, "SET_SETTINGS.motor0_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::motor0_reverse, 1), "MsgSetSettings::motor0_reverse is not u8");
+static_assert(OFF_SET_SETTINGS_MOTOR1_REVERSE == OFF_SET_SETTINGS_MOTOR0_REVERSE + 1, "SET_SETTINGS.motor1_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::motor1_reverse, 1), "MsgSetSettings::motor1_reverse is not u8");
+static_assert(OFF_SET_SETTINGS_WATCHDOG_MS == OFF_SET_SETTINGS_MOTOR1_REVERSE + 1, "SET_SETTINGS.watchdog_ms");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::watchdog_ms, 2), "MsgSetSettings::watchdog_ms is not u16");
+static_assert(OFF_SET_SETTINGS_TELEMETRY_HZ == OFF_SET_SETTINGS_WATCHDOG_MS + 2, "SET_SETTINGS.telemetry_hz");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::telemetry_hz, 2), "MsgSetSettings::telemetry_hz is not u16");
+static_assert(OFF_SET_SETTINGS_KP0 == OFF_SET_SETTINGS_TELEMETRY_HZ + 2, "SET_SETTINGS.kp0");
+static_assert(PROTO_IS_F32(MsgSetSettings::kp0), "MsgSetSettings::kp0 is not f32");
+static_assert(OFF_SET_SETTINGS_KI0 == OFF_SET_SETTINGS_KP0 + 4, "SET_SETTINGS.ki0");
+static_assert(PROTO_IS_F32(MsgSetSettings::ki0), "MsgSetSettings::ki0 is not f32");
+static_assert(OFF_SET_SETTINGS_KD0 == OFF_SET_SETTINGS_KI0 + 4, "SET_SETTINGS.kd0");
+static_assert(PROTO_IS_F32(MsgSetSettings::kd0), "MsgSetSettings::kd0 is not f32");
+static_assert(OFF_SET_SETTINGS_KFF0 == OFF_SET_SETTINGS_KD0 + 4, "SET_SETTINGS.kff0");
+static_assert(PROTO_IS_F32(MsgSetSettings::kff0), "MsgSetSettings::kff0 is not f32");
+static_assert(OFF_SET_SETTINGS_KP1 == OFF_SET_SETTINGS_KFF0 + 4, "SET_SETTINGS.kp1");
+static_assert(PROTO_IS_F32(MsgSetSettings::kp1), "MsgSetSettings::kp1 is not f32");
+static_assert(OFF_SET_SETTINGS_KI1 == OFF_SET_SETTINGS_KP1 + 4, "SET_SETTINGS.ki1");
+static_assert(PROTO_IS_F32(MsgSetSettings::ki1), "MsgSetSettings::ki1 is not f32");
+static_assert(OFF_SET_SETTINGS_KD1 == OFF_SET_SETTINGS_KI1 + 4, "SET_SETTINGS.kd1");
+static_assert(PROTO_IS_F32(MsgSetSettings::kd1), "MsgSetSettings::kd1 is not f32");
+static_assert(OFF_SET_SETTINGS_KFF1 == OFF_SET_SETTINGS_KD1 + 4, "SET_SETTINGS.kff1");
+static_assert(PROTO_IS_F32(MsgSetSettings::kff1), "MsgSetSettings::kff1 is not f32");
+static_assert(OFF_SET_SETTINGS_NAME == OFF_SET_SETTINGS_KFF1 + 4, "SET_SETTINGS.name");
+static_assert(sizeof(MsgSetSettings::name) == 12 * sizeof(MsgSetSettings::name[0]), "SET_SETTINGS.name: 12 elements");
+static_assert(PROTO_IS_UNSIGNED(MsgSetSettings::name[0], 1), "MsgSetSettings::name[0] is not u8");
+static_assert(PL_SET_SETTINGS == OFF_SET_SETTINGS_NAME + 12, "SET_SETTINGS: payload size");
+static_assert(PL_SET_SETTINGS <= PROTO_MAX_PAYLOAD, "SET_SETTINGS: payload too large");
+static_assert(PL_RESET_SETTINGS == 0, "RESET_SETTINGS: no payload");
 static_assert(OFF_HELLO_REPLY_HELLO_SEQ == 0, "HELLO_REPLY.hello_seq");
 static_assert(PROTO_IS_UNSIGNED(MsgHelloReply::hello_seq, 2), "MsgHelloReply::hello_seq is not u16");
 static_assert(OFF_HELLO_REPLY_PROTOCOL_VERSION == OFF_HELLO_REPLY_HELLO_SEQ + 2, "HELLO_REPLY.protocol_version");
@@ -542,7 +704,9 @@ static_assert(OFF_HELLO_REPLY_BAUD == OFF_HELLO_REPLY_WATCHDOG_MS + 2, "HELLO_RE
 static_assert(PROTO_IS_UNSIGNED(MsgHelloReply::baud, 4), "MsgHelloReply::baud is not u32");
 static_assert(OFF_HELLO_REPLY_CAPABILITIES == OFF_HELLO_REPLY_BAUD + 4, "HELLO_REPLY.capabilities");
 static_assert(PROTO_IS_UNSIGNED(MsgHelloReply::capabilities, 4), "MsgHelloReply::capabilities is not u32");
-static_assert(PL_HELLO_REPLY == OFF_HELLO_REPLY_CAPABILITIES + 4, "HELLO_REPLY: payload size");
+static_assert(OFF_HELLO_REPLY_SETTINGS == OFF_HELLO_REPLY_CAPABILITIES + 4, "HELLO_REPLY.settings");
+static_assert(PROTO_IS_UNSIGNED(MsgHelloReply::settings, 1), "MsgHelloReply::settings is not u8");
+static_assert(PL_HELLO_REPLY == OFF_HELLO_REPLY_SETTINGS + 1, "HELLO_REPLY: payload size");
 static_assert(PL_HELLO_REPLY <= PROTO_MAX_PAYLOAD, "HELLO_REPLY: payload too large");
 static_assert(OFF_ACK_CMD_SEQ == 0, "ACK.cmd_seq");
 static_assert(PROTO_IS_UNSIGNED(MsgAck::cmd_seq, 2), "MsgAck::cmd_seq is not u16");
@@ -610,6 +774,43 @@ static_assert(OFF_EVENT_DETAIL == OFF_EVENT_WHEEL + 1, "EVENT.detail");
 static_assert(PROTO_IS_UNSIGNED(MsgEvent::detail, 2), "MsgEvent::detail is not u16");
 static_assert(PL_EVENT == OFF_EVENT_DETAIL + 2, "EVENT: payload size");
 static_assert(PL_EVENT <= PROTO_MAX_PAYLOAD, "EVENT: payload too large");
+static_assert(OFF_SETTINGS_CMD_SEQ == 0, "SETTINGS.cmd_seq");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::cmd_seq, 2), "MsgSettings::cmd_seq is not u16");
+static_assert(OFF_SETTINGS_COUNTS_PER_REV == OFF_SETTINGS_CMD_SEQ + 2, "SETTINGS.counts_per_rev");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::counts_per_rev, 2), "MsgSettings::counts_per_rev is not u16");
+static_assert(OFF_SETTINGS_ENC0_REVERSE == OFF_SETTINGS_COUNTS_PER_REV + 2, "SETTINGS.enc0_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::enc0_reverse, 1), "MsgSettings::enc0_reverse is not u8");
+static_assert(OFF_SETTINGS_ENC1_REVERSE == OFF_SETTINGS_ENC0_REVERSE + 1, "SETTINGS.enc1_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::enc1_reverse, 1), "MsgSettings::enc1_reverse is not u8");
+static_assert(OFF_SETTINGS_MOTOR0_REVERSE == OFF_SETTINGS_ENC1_REVERSE + 1, "SETTINGS.motor0_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::motor0_reverse, 1), "MsgSettings::motor0_reverse is not u8");
+static_assert(OFF_SETTINGS_MOTOR1_REVERSE == OFF_SETTINGS_MOTOR0_REVERSE + 1, "SETTINGS.motor1_reverse");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::motor1_reverse, 1), "MsgSettings::motor1_reverse is not u8");
+static_assert(OFF_SETTINGS_WATCHDOG_MS == OFF_SETTINGS_MOTOR1_REVERSE + 1, "SETTINGS.watchdog_ms");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::watchdog_ms, 2), "MsgSettings::watchdog_ms is not u16");
+static_assert(OFF_SETTINGS_TELEMETRY_HZ == OFF_SETTINGS_WATCHDOG_MS + 2, "SETTINGS.telemetry_hz");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::telemetry_hz, 2), "MsgSettings::telemetry_hz is not u16");
+static_assert(OFF_SETTINGS_KP0 == OFF_SETTINGS_TELEMETRY_HZ + 2, "SETTINGS.kp0");
+static_assert(PROTO_IS_F32(MsgSettings::kp0), "MsgSettings::kp0 is not f32");
+static_assert(OFF_SETTINGS_KI0 == OFF_SETTINGS_KP0 + 4, "SETTINGS.ki0");
+static_assert(PROTO_IS_F32(MsgSettings::ki0), "MsgSettings::ki0 is not f32");
+static_assert(OFF_SETTINGS_KD0 == OFF_SETTINGS_KI0 + 4, "SETTINGS.kd0");
+static_assert(PROTO_IS_F32(MsgSettings::kd0), "MsgSettings::kd0 is not f32");
+static_assert(OFF_SETTINGS_KFF0 == OFF_SETTINGS_KD0 + 4, "SETTINGS.kff0");
+static_assert(PROTO_IS_F32(MsgSettings::kff0), "MsgSettings::kff0 is not f32");
+static_assert(OFF_SETTINGS_KP1 == OFF_SETTINGS_KFF0 + 4, "SETTINGS.kp1");
+static_assert(PROTO_IS_F32(MsgSettings::kp1), "MsgSettings::kp1 is not f32");
+static_assert(OFF_SETTINGS_KI1 == OFF_SETTINGS_KP1 + 4, "SETTINGS.ki1");
+static_assert(PROTO_IS_F32(MsgSettings::ki1), "MsgSettings::ki1 is not f32");
+static_assert(OFF_SETTINGS_KD1 == OFF_SETTINGS_KI1 + 4, "SETTINGS.kd1");
+static_assert(PROTO_IS_F32(MsgSettings::kd1), "MsgSettings::kd1 is not f32");
+static_assert(OFF_SETTINGS_KFF1 == OFF_SETTINGS_KD1 + 4, "SETTINGS.kff1");
+static_assert(PROTO_IS_F32(MsgSettings::kff1), "MsgSettings::kff1 is not f32");
+static_assert(OFF_SETTINGS_NAME == OFF_SETTINGS_KFF1 + 4, "SETTINGS.name");
+static_assert(sizeof(MsgSettings::name) == 12 * sizeof(MsgSettings::name[0]), "SETTINGS.name: 12 elements");
+static_assert(PROTO_IS_UNSIGNED(MsgSettings::name[0], 1), "MsgSettings::name[0] is not u8");
+static_assert(PL_SETTINGS == OFF_SETTINGS_NAME + 12, "SETTINGS: payload size");
+static_assert(PL_SETTINGS <= PROTO_MAX_PAYLOAD, "SETTINGS: payload too large");
 static_assert(OFF_GROUND_TRUTH_T_US == 0, "GROUND_TRUTH.t_us");
 static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::t_us, 4), "MsgGroundTruth::t_us is not u32");
 static_assert(OFF_GROUND_TRUTH_X_M == OFF_GROUND_TRUTH_T_US + 4, "GROUND_TRUTH.x_m");
@@ -642,6 +843,23 @@ static_assert(OFF_GROUND_TRUTH_RESERVED2 == OFF_GROUND_TRUTH_SYNC_LED + 1, "GROU
 static_assert(PROTO_IS_UNSIGNED(MsgGroundTruth::reserved2, 2), "MsgGroundTruth::reserved2 is not u16");
 static_assert(PL_GROUND_TRUTH == OFF_GROUND_TRUTH_RESERVED2 + 2, "GROUND_TRUTH: payload size");
 static_assert(PL_GROUND_TRUTH <= PROTO_MAX_PAYLOAD, "GROUND_TRUTH: payload too large");
+static_assert(sizeof(PackedSetSettings) == PL_SET_SETTINGS, "PackedSetSettings: size");
+static_assert(offsetof(PackedSetSettings, counts_per_rev) == OFF_SET_SETTINGS_COUNTS_PER_REV, "PackedSetSettings::counts_per_rev");
+static_assert(offsetof(PackedSetSettings, enc0_reverse) == OFF_SET_SETTINGS_ENC0_REVERSE, "PackedSetSettings::enc0_reverse");
+static_assert(offsetof(PackedSetSettings, enc1_reverse) == OFF_SET_SETTINGS_ENC1_REVERSE, "PackedSetSettings::enc1_reverse");
+static_assert(offsetof(PackedSetSettings, motor0_reverse) == OFF_SET_SETTINGS_MOTOR0_REVERSE, "PackedSetSettings::motor0_reverse");
+static_assert(offsetof(PackedSetSettings, motor1_reverse) == OFF_SET_SETTINGS_MOTOR1_REVERSE, "PackedSetSettings::motor1_reverse");
+static_assert(offsetof(PackedSetSettings, watchdog_ms) == OFF_SET_SETTINGS_WATCHDOG_MS, "PackedSetSettings::watchdog_ms");
+static_assert(offsetof(PackedSetSettings, telemetry_hz) == OFF_SET_SETTINGS_TELEMETRY_HZ, "PackedSetSettings::telemetry_hz");
+static_assert(offsetof(PackedSetSettings, kp0) == OFF_SET_SETTINGS_KP0, "PackedSetSettings::kp0");
+static_assert(offsetof(PackedSetSettings, ki0) == OFF_SET_SETTINGS_KI0, "PackedSetSettings::ki0");
+static_assert(offsetof(PackedSetSettings, kd0) == OFF_SET_SETTINGS_KD0, "PackedSetSettings::kd0");
+static_assert(offsetof(PackedSetSettings, kff0) == OFF_SET_SETTINGS_KFF0, "PackedSetSettings::kff0");
+static_assert(offsetof(PackedSetSettings, kp1) == OFF_SET_SETTINGS_KP1, "PackedSetSettings::kp1");
+static_assert(offsetof(PackedSetSettings, ki1) == OFF_SET_SETTINGS_KI1, "PackedSetSettings::ki1");
+static_assert(offsetof(PackedSetSettings, kd1) == OFF_SET_SETTINGS_KD1, "PackedSetSettings::kd1");
+static_assert(offsetof(PackedSetSettings, kff1) == OFF_SET_SETTINGS_KFF1, "PackedSetSettings::kff1");
+static_assert(offsetof(PackedSetSettings, name) == OFF_SET_SETTINGS_NAME, "PackedSetSettings::name");
 
 // ---------------------------------------------------------------------------------------------
 // The message codec (protocol_messages.cpp). Every encoder writes one whole frame (COBS + trailing
@@ -684,6 +902,11 @@ size_t encode_profile_start(const MsgProfileStart& m, uint16_t seq, uint8_t flag
 bool decode_profile_start(const ProtoFrame& f, MsgProfileStart* m);
 size_t encode_set_sync(const MsgSetSync& m, uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
 bool decode_set_sync(const ProtoFrame& f, MsgSetSync* m);
+size_t encode_get_settings(uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
+size_t encode_set_settings(const MsgSetSettings& m, uint16_t seq, uint8_t flags, uint8_t* out,
+                           size_t cap);
+bool decode_set_settings(const ProtoFrame& f, MsgSetSettings* m);
+size_t encode_reset_settings(uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
 size_t encode_hello_reply(const MsgHelloReply& m, uint16_t seq, uint8_t flags, uint8_t* out,
                           size_t cap);
 bool decode_hello_reply(const ProtoFrame& f, MsgHelloReply* m);
@@ -696,6 +919,8 @@ size_t encode_telemetry(const MsgTelemetry& m, uint16_t seq, uint8_t flags, uint
 bool decode_telemetry(const ProtoFrame& f, MsgTelemetry* m);
 size_t encode_event(const MsgEvent& m, uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
 bool decode_event(const ProtoFrame& f, MsgEvent* m);
+size_t encode_settings(const MsgSettings& m, uint16_t seq, uint8_t flags, uint8_t* out, size_t cap);
+bool decode_settings(const ProtoFrame& f, MsgSettings* m);
 size_t encode_ground_truth(const MsgGroundTruth& m, uint16_t seq, uint8_t flags, uint8_t* out,
                            size_t cap);
 bool decode_ground_truth(const ProtoFrame& f, MsgGroundTruth* m);

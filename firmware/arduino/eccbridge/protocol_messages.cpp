@@ -10,7 +10,7 @@
 
 namespace {
 
-// MSG_HELLO .. MSG_SET_SYNC
+// MSG_HELLO .. MSG_RESET_SETTINGS
 const uint8_t PL_RUN_0[] PROTO_ROM = {
     PL_HELLO,
     PL_HEARTBEAT,
@@ -27,26 +27,30 @@ const uint8_t PL_RUN_0[] PROTO_ROM = {
     PL_PROFILE_DATA,
     PL_PROFILE_START,
     PL_SET_SYNC,
+    PL_GET_SETTINGS,
+    PL_SET_SETTINGS,
+    PL_RESET_SETTINGS,
 };
-static_assert(sizeof PL_RUN_0 == MSG_SET_SYNC - MSG_HELLO + 1, "run 0");
+static_assert(sizeof PL_RUN_0 == MSG_RESET_SETTINGS - MSG_HELLO + 1, "run 0");
 
-// MSG_HELLO_REPLY .. MSG_EVENT
+// MSG_HELLO_REPLY .. MSG_SETTINGS
 const uint8_t PL_RUN_1[] PROTO_ROM = {
     PL_HELLO_REPLY,
     PL_ACK,
     PL_NACK,
     PL_TELEMETRY,
     PL_EVENT,
+    PL_SETTINGS,
 };
-static_assert(sizeof PL_RUN_1 == MSG_EVENT - MSG_HELLO_REPLY + 1, "run 1");
+static_assert(sizeof PL_RUN_1 == MSG_SETTINGS - MSG_HELLO_REPLY + 1, "run 1");
 
 }  // namespace
 
 int proto_payload_size(uint8_t type) {
-    if (type >= MSG_HELLO && type <= MSG_SET_SYNC) {
+    if (type >= MSG_HELLO && type <= MSG_RESET_SETTINGS) {
         return PROTO_ROM_BYTE(&PL_RUN_0[type - MSG_HELLO]);
     }
-    if (type >= MSG_HELLO_REPLY && type <= MSG_EVENT) {
+    if (type >= MSG_HELLO_REPLY && type <= MSG_SETTINGS) {
         return PROTO_ROM_BYTE(&PL_RUN_1[type - MSG_HELLO_REPLY]);
     }
     if (type == MSG_GROUND_TRUTH) {
@@ -203,6 +207,41 @@ size_t encode_set_sync(const MsgSetSync& m, uint16_t seq, uint8_t flags, uint8_t
     return proto_finish_frame(MSG_SET_SYNC, seq, flags, PL_SET_SYNC, out);
 }
 
+size_t encode_get_settings(uint16_t seq, uint8_t flags, uint8_t* out, size_t cap) {
+    return encode_empty(MSG_GET_SETTINGS, seq, flags, out, cap);
+}
+
+size_t encode_set_settings(const MsgSetSettings& m, uint16_t seq, uint8_t flags, uint8_t* out,
+                           size_t cap) {
+    uint8_t* p = proto_payload_area(PL_SET_SETTINGS, out, cap);
+    if (p == 0) {
+        return 0;
+    }
+    proto_put_u16(p + OFF_SET_SETTINGS_COUNTS_PER_REV, m.counts_per_rev);
+    proto_put_u8(p + OFF_SET_SETTINGS_ENC0_REVERSE, m.enc0_reverse);
+    proto_put_u8(p + OFF_SET_SETTINGS_ENC1_REVERSE, m.enc1_reverse);
+    proto_put_u8(p + OFF_SET_SETTINGS_MOTOR0_REVERSE, m.motor0_reverse);
+    proto_put_u8(p + OFF_SET_SETTINGS_MOTOR1_REVERSE, m.motor1_reverse);
+    proto_put_u16(p + OFF_SET_SETTINGS_WATCHDOG_MS, m.watchdog_ms);
+    proto_put_u16(p + OFF_SET_SETTINGS_TELEMETRY_HZ, m.telemetry_hz);
+    proto_put_f32(p + OFF_SET_SETTINGS_KP0, m.kp0);
+    proto_put_f32(p + OFF_SET_SETTINGS_KI0, m.ki0);
+    proto_put_f32(p + OFF_SET_SETTINGS_KD0, m.kd0);
+    proto_put_f32(p + OFF_SET_SETTINGS_KFF0, m.kff0);
+    proto_put_f32(p + OFF_SET_SETTINGS_KP1, m.kp1);
+    proto_put_f32(p + OFF_SET_SETTINGS_KI1, m.ki1);
+    proto_put_f32(p + OFF_SET_SETTINGS_KD1, m.kd1);
+    proto_put_f32(p + OFF_SET_SETTINGS_KFF1, m.kff1);
+    for (uint8_t i = 0; i < N_SET_SETTINGS_NAME; ++i) {
+        proto_put_u8(p + OFF_SET_SETTINGS_NAME + i, m.name[i]);
+    }
+    return proto_finish_frame(MSG_SET_SETTINGS, seq, flags, PL_SET_SETTINGS, out);
+}
+
+size_t encode_reset_settings(uint16_t seq, uint8_t flags, uint8_t* out, size_t cap) {
+    return encode_empty(MSG_RESET_SETTINGS, seq, flags, out, cap);
+}
+
 size_t encode_hello_reply(const MsgHelloReply& m, uint16_t seq, uint8_t flags, uint8_t* out,
                           size_t cap) {
     uint8_t* p = proto_payload_area(PL_HELLO_REPLY, out, cap);
@@ -224,6 +263,7 @@ size_t encode_hello_reply(const MsgHelloReply& m, uint16_t seq, uint8_t flags, u
     proto_put_u16(p + OFF_HELLO_REPLY_WATCHDOG_MS, m.watchdog_ms);
     proto_put_u32(p + OFF_HELLO_REPLY_BAUD, m.baud);
     proto_put_u32(p + OFF_HELLO_REPLY_CAPABILITIES, m.capabilities);
+    proto_put_u8(p + OFF_HELLO_REPLY_SETTINGS, m.settings);
     return proto_finish_frame(MSG_HELLO_REPLY, seq, flags, PL_HELLO_REPLY, out);
 }
 
@@ -287,6 +327,34 @@ size_t encode_event(const MsgEvent& m, uint16_t seq, uint8_t flags, uint8_t* out
     proto_put_u8(p + OFF_EVENT_WHEEL, m.wheel);
     proto_put_u16(p + OFF_EVENT_DETAIL, m.detail);
     return proto_finish_frame(MSG_EVENT, seq, flags, PL_EVENT, out);
+}
+
+size_t encode_settings(const MsgSettings& m, uint16_t seq, uint8_t flags, uint8_t* out,
+                       size_t cap) {
+    uint8_t* p = proto_payload_area(PL_SETTINGS, out, cap);
+    if (p == 0) {
+        return 0;
+    }
+    proto_put_u16(p + OFF_SETTINGS_CMD_SEQ, m.cmd_seq);
+    proto_put_u16(p + OFF_SETTINGS_COUNTS_PER_REV, m.counts_per_rev);
+    proto_put_u8(p + OFF_SETTINGS_ENC0_REVERSE, m.enc0_reverse);
+    proto_put_u8(p + OFF_SETTINGS_ENC1_REVERSE, m.enc1_reverse);
+    proto_put_u8(p + OFF_SETTINGS_MOTOR0_REVERSE, m.motor0_reverse);
+    proto_put_u8(p + OFF_SETTINGS_MOTOR1_REVERSE, m.motor1_reverse);
+    proto_put_u16(p + OFF_SETTINGS_WATCHDOG_MS, m.watchdog_ms);
+    proto_put_u16(p + OFF_SETTINGS_TELEMETRY_HZ, m.telemetry_hz);
+    proto_put_f32(p + OFF_SETTINGS_KP0, m.kp0);
+    proto_put_f32(p + OFF_SETTINGS_KI0, m.ki0);
+    proto_put_f32(p + OFF_SETTINGS_KD0, m.kd0);
+    proto_put_f32(p + OFF_SETTINGS_KFF0, m.kff0);
+    proto_put_f32(p + OFF_SETTINGS_KP1, m.kp1);
+    proto_put_f32(p + OFF_SETTINGS_KI1, m.ki1);
+    proto_put_f32(p + OFF_SETTINGS_KD1, m.kd1);
+    proto_put_f32(p + OFF_SETTINGS_KFF1, m.kff1);
+    for (uint8_t i = 0; i < N_SETTINGS_NAME; ++i) {
+        proto_put_u8(p + OFF_SETTINGS_NAME + i, m.name[i]);
+    }
+    return proto_finish_frame(MSG_SETTINGS, seq, flags, PL_SETTINGS, out);
 }
 
 size_t encode_ground_truth(const MsgGroundTruth& m, uint16_t seq, uint8_t flags, uint8_t* out,
@@ -438,6 +506,32 @@ bool decode_set_sync(const ProtoFrame& f, MsgSetSync* m) {
     return true;
 }
 
+bool decode_set_settings(const ProtoFrame& f, MsgSetSettings* m) {
+    const uint8_t* p = proto_payload_of(f, MSG_SET_SETTINGS, PL_SET_SETTINGS);
+    if (p == 0 || m == 0) {
+        return false;
+    }
+    m->counts_per_rev = proto_get_u16(p + OFF_SET_SETTINGS_COUNTS_PER_REV);
+    m->enc0_reverse = proto_get_u8(p + OFF_SET_SETTINGS_ENC0_REVERSE);
+    m->enc1_reverse = proto_get_u8(p + OFF_SET_SETTINGS_ENC1_REVERSE);
+    m->motor0_reverse = proto_get_u8(p + OFF_SET_SETTINGS_MOTOR0_REVERSE);
+    m->motor1_reverse = proto_get_u8(p + OFF_SET_SETTINGS_MOTOR1_REVERSE);
+    m->watchdog_ms = proto_get_u16(p + OFF_SET_SETTINGS_WATCHDOG_MS);
+    m->telemetry_hz = proto_get_u16(p + OFF_SET_SETTINGS_TELEMETRY_HZ);
+    m->kp0 = proto_get_f32(p + OFF_SET_SETTINGS_KP0);
+    m->ki0 = proto_get_f32(p + OFF_SET_SETTINGS_KI0);
+    m->kd0 = proto_get_f32(p + OFF_SET_SETTINGS_KD0);
+    m->kff0 = proto_get_f32(p + OFF_SET_SETTINGS_KFF0);
+    m->kp1 = proto_get_f32(p + OFF_SET_SETTINGS_KP1);
+    m->ki1 = proto_get_f32(p + OFF_SET_SETTINGS_KI1);
+    m->kd1 = proto_get_f32(p + OFF_SET_SETTINGS_KD1);
+    m->kff1 = proto_get_f32(p + OFF_SET_SETTINGS_KFF1);
+    for (uint8_t i = 0; i < N_SET_SETTINGS_NAME; ++i) {
+        m->name[i] = proto_get_u8(p + OFF_SET_SETTINGS_NAME + i);
+    }
+    return true;
+}
+
 bool decode_hello_reply(const ProtoFrame& f, MsgHelloReply* m) {
     const uint8_t* p = proto_payload_of(f, MSG_HELLO_REPLY, PL_HELLO_REPLY);
     if (p == 0 || m == 0) {
@@ -458,6 +552,7 @@ bool decode_hello_reply(const ProtoFrame& f, MsgHelloReply* m) {
     m->watchdog_ms = proto_get_u16(p + OFF_HELLO_REPLY_WATCHDOG_MS);
     m->baud = proto_get_u32(p + OFF_HELLO_REPLY_BAUD);
     m->capabilities = proto_get_u32(p + OFF_HELLO_REPLY_CAPABILITIES);
+    m->settings = proto_get_u8(p + OFF_HELLO_REPLY_SETTINGS);
     return true;
 }
 
@@ -519,6 +614,33 @@ bool decode_event(const ProtoFrame& f, MsgEvent* m) {
     m->event = proto_get_u8(p + OFF_EVENT_EVENT);
     m->wheel = proto_get_u8(p + OFF_EVENT_WHEEL);
     m->detail = proto_get_u16(p + OFF_EVENT_DETAIL);
+    return true;
+}
+
+bool decode_settings(const ProtoFrame& f, MsgSettings* m) {
+    const uint8_t* p = proto_payload_of(f, MSG_SETTINGS, PL_SETTINGS);
+    if (p == 0 || m == 0) {
+        return false;
+    }
+    m->cmd_seq = proto_get_u16(p + OFF_SETTINGS_CMD_SEQ);
+    m->counts_per_rev = proto_get_u16(p + OFF_SETTINGS_COUNTS_PER_REV);
+    m->enc0_reverse = proto_get_u8(p + OFF_SETTINGS_ENC0_REVERSE);
+    m->enc1_reverse = proto_get_u8(p + OFF_SETTINGS_ENC1_REVERSE);
+    m->motor0_reverse = proto_get_u8(p + OFF_SETTINGS_MOTOR0_REVERSE);
+    m->motor1_reverse = proto_get_u8(p + OFF_SETTINGS_MOTOR1_REVERSE);
+    m->watchdog_ms = proto_get_u16(p + OFF_SETTINGS_WATCHDOG_MS);
+    m->telemetry_hz = proto_get_u16(p + OFF_SETTINGS_TELEMETRY_HZ);
+    m->kp0 = proto_get_f32(p + OFF_SETTINGS_KP0);
+    m->ki0 = proto_get_f32(p + OFF_SETTINGS_KI0);
+    m->kd0 = proto_get_f32(p + OFF_SETTINGS_KD0);
+    m->kff0 = proto_get_f32(p + OFF_SETTINGS_KFF0);
+    m->kp1 = proto_get_f32(p + OFF_SETTINGS_KP1);
+    m->ki1 = proto_get_f32(p + OFF_SETTINGS_KI1);
+    m->kd1 = proto_get_f32(p + OFF_SETTINGS_KD1);
+    m->kff1 = proto_get_f32(p + OFF_SETTINGS_KFF1);
+    for (uint8_t i = 0; i < N_SETTINGS_NAME; ++i) {
+        m->name[i] = proto_get_u8(p + OFF_SETTINGS_NAME + i);
+    }
     return true;
 }
 

@@ -43,11 +43,18 @@ struct Reporter {
         tx_seq = 0;
         events.init();
     }
-    void ack(uint16_t cmd_seq, uint8_t cmd_type, int32_t value);
-    void nack(uint16_t cmd_seq, uint8_t cmd_type, uint8_t error, int32_t detail);
+    // ACK(value) of command cmd_seq/cmd_type, or NACK(error, detail = value) if `nack`.
+    void answer(bool nack, uint16_t cmd_seq, uint8_t cmd_type, uint8_t error, int32_t value);
     void hello_reply(const MsgHelloReply& m);
-    // Sends `m` if the port has room for it and one answer besides; returns whether it did.
-    bool telemetry(const MsgTelemetry& m);
+    // SETTINGS answering GET_SETTINGS `cmd_seq`: the record's bytes as they are (`record`,
+    // PL_SET_SETTINGS bytes in the wire layout).
+    void settings(uint16_t cmd_seq, const uint8_t* record);
+    // Whether the port has room for a TELEMETRY frame and one answer besides (else the frame is
+    // dropped, not delayed).
+    bool telemetry_fits() const;
+    // Completes and sends the frame whose payload of `len` bytes was written at
+    // proto_payload_area(len, buf, ...) (for frames built in place: telemetry, settings).
+    void finish(uint8_t type, uint8_t len, uint8_t* buf);
     // Sends queued events while there is room.
     void flush_events();
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 from eccbridge import protocol as p
 
 from .config import FW_VERSION, N_WHEELS
-from .config_defaults import CONTROL_RATE_HZ, ENCODER_CPR, MAX_PROFILE_POINTS, MAX_SPEED_RAD_S
+from .config_defaults import CONTROL_RATE_HZ, MAX_PROFILE_POINTS, MAX_SPEED_RAD_S
 from .control import finite
 from .profile import profile_check_begin
 from .protocol_defs import (
@@ -20,6 +20,7 @@ from .protocol_defs import (
     CAP_CLOSED_LOOP_SPEED,
     CAP_HW_WATCHDOG,
     CAP_RT_ESTOP,
+    CAP_SETTINGS,
     CAP_SYNC_OUTPUT,
     CAP_TIME_PROFILES,
     E_BAD_WHEEL,
@@ -31,12 +32,16 @@ from .protocol_defs import (
     MASK_BOTH,
     MSG_CLEAR_ESTOP,
     MSG_ESTOP,
+    MSG_GET_SETTINGS,
     MSG_HEARTBEAT,
     MSG_HELLO,
+    MSG_RESET_SETTINGS,
     MSG_STOP,
+    SETTINGS_STORED,
     WATCHDOG_MAX_MS,
     WATCHDOG_MIN_MS,
 )
+from .settings import fields, record_of, settings_check, settings_defaults
 
 if TYPE_CHECKING:
     from .device import Device
@@ -48,9 +53,10 @@ CAPABILITIES_FW = (
     | CAP_HW_WATCHDOG
     | CAP_RT_ESTOP
     | CAP_SYNC_OUTPUT
+    | CAP_SETTINGS
 )
 """What the sketch reports: closed loop, time and angle profiles, MCU watchdog, real-time ESTOP,
-the sync output."""
+the sync output, the settings record."""
 
 Result = tuple[bool, int, int]
 """``Result``: (nack, error, ACK.value or NACK.detail)."""
@@ -101,7 +107,7 @@ def _set_pid(d: Device, m: p.SetPid) -> Result:
         if not finite(g) or g < 0.0:
             return _fail(E_OUT_OF_RANGE, 1 + k)
     for i in _selected(m.mask):
-        d.motion.w[i].pid.set_gains(*gains)
+        d.motion.set_gains(i, *gains)
     return _OK
 
 
@@ -175,6 +181,19 @@ def _set_sync(d: Device, m: p.SetSync) -> Result:
     return _OK
 
 
+def _put_settings(d: Device, record: bytes, now: int) -> Result:
+    """SET_SETTINGS and RESET_SETTINGS: checked, in force with the wheels stopped, then stored."""
+    bad = settings_check(record)
+    if bad >= 0:
+        return _fail(E_OUT_OF_RANGE, bad)
+    d.motion.idle_all(d.out.events, now)
+    d.settings = record
+    d.apply_settings()
+    d.settings_status = SETTINGS_STORED
+    d.settings_out.start(record)
+    return _OK
+
+
 def _execute(d: Device, f: p.Frame, now: int, raw: tuple[int, int]) -> Result:
     """``execute``: dispatch on the type (the payload's class, for the typed ones)."""
     t = f.type
@@ -210,6 +229,10 @@ def _execute(d: Device, f: p.Frame, now: int, raw: tuple[int, int]) -> Result:
         return _profile_start(d, m, now)
     if isinstance(m, p.SetSync):
         return _set_sync(d, m)
+    if isinstance(m, p.SetSettings):
+        return _put_settings(d, record_of(m), now)
+    if t == MSG_RESET_SETTINGS:
+        return _put_settings(d, settings_defaults(), now)
     return _fail(E_UNKNOWN_TYPE)  # a valid frame of a type that is not a host command
 
 
@@ -231,8 +254,8 @@ def hello_reply(d: Device, hello_seq: int) -> p.HelloReply:
     major, minor, patch = FW_VERSION
     return p.HelloReply(
         hello_seq, p.PROTOCOL_VERSION, p.SCHEMA_HASH, major, minor, patch, d.board, N_WHEELS,
-        MAX_PROFILE_POINTS, ENCODER_CPR, CONTROL_RATE_HZ, d.max_telemetry_hz,
-        d.host_wd.timeout_ms(), d.baud, d.capabilities,
+        MAX_PROFILE_POINTS, fields(d.settings).counts_per_rev, CONTROL_RATE_HZ,
+        d.max_telemetry_hz, d.host_wd.timeout_ms(), d.baud, d.capabilities, d.settings_status,
     )  # fmt: skip
 
 
@@ -244,6 +267,10 @@ def handle(d: Device, f: p.Frame, now_us: int, raw: tuple[int, int]) -> None:
         d.last = None
         d.mcu_wdt_reset = False
         d.out.send(hello_reply(d, f.seq))
+        return
+    if f.type == MSG_GET_SETTINGS:
+        # Read-only and answered with SETTINGS: outside the answer memory, like HELLO.
+        d.out.send(p.Settings(f.seq, *fields(d.settings)))
         return
     last = d.last
     if last is None or last[0] != f.seq or last[1] != f.type:

@@ -11,15 +11,7 @@ import math
 import struct
 
 from .config import CONTROL_PERIOD_US
-from .config_defaults import (
-    CONTROL_RATE_HZ,
-    ENCODER_CPR,
-    PID_KD,
-    PID_KFF,
-    PID_KI,
-    PID_KP,
-    SPEED_WINDOW,
-)
+from .config_defaults import CONTROL_RATE_HZ, SPEED_WINDOW
 
 # ---- single precision and control.h's bit helpers ----------------------------------------------
 _F32 = struct.Struct("<f")
@@ -105,14 +97,25 @@ TWO_PI_F = f32(6.28318530718)
 RATE_HZ_F = float(CONTROL_RATE_HZ)
 DT_F = f32(1.0 / RATE_HZ_F)
 """``ECCB_DT``."""
-RAD_PER_COUNT = f32(TWO_PI_F / float(ENCODER_CPR))
-SPEED_SCALE = f32(f32(TWO_PI_F * RATE_HZ_F) / f32(float(ENCODER_CPR) * float(SPEED_WINDOW)))
-"""``ECCB_SPEED_SCALE``: rad/s per count of difference over the window."""
-COUNTS_PER_RAD_S = f32(1.0 / SPEED_SCALE)
-"""``ECCB_COUNTS_PER_RAD_S``: counts of difference over the window per rad/s."""
-Q8_COUNTS_PER_RAD_S = f32(COUNTS_PER_RAD_S * 256.0)
-_KP_SCALE = f32(SPEED_SCALE * 262144.0)  # 2^18
-_KI_SCALE = f32(SPEED_SCALE * 4194304.0)  # 2^22
+
+
+class CountScale:
+    """``CountScale``: what one encoder count means for the settings' counts per revolution."""
+
+    __slots__ = ("counts_per_rad_s", "cpr", "rad_per_count", "speed_scale")
+
+    def __init__(self, counts_per_rev: int) -> None:
+        self.cpr = 0
+        self.rad_per_count = self.speed_scale = self.counts_per_rad_s = 0.0
+        self.set(counts_per_rev)
+
+    def set(self, counts_per_rev: int) -> None:
+        """``CountScale::set``: the expressions the compiler once folded, in float."""
+        self.cpr = counts_per_rev
+        c = float(counts_per_rev)
+        self.rad_per_count = f32(TWO_PI_F / c)
+        self.speed_scale = f32(f32(TWO_PI_F * RATE_HZ_F) / f32(c * float(SPEED_WINDOW)))
+        self.counts_per_rad_s = f32(1.0 / self.speed_scale)
 
 
 class SpeedEstimator:
@@ -136,9 +139,9 @@ class SpeedEstimator:
         self.hist[self.idx] = now
         self.idx = self.idx + 1 if self.idx + 1 < SPEED_WINDOW else 0
 
-    def w(self) -> float:
-        """The speed estimate, rad/s."""
-        return 0.0 if self.diff == 0 else f32(self.diff * SPEED_SCALE)
+    def w(self, scale: float) -> float:
+        """The speed estimate, rad/s (``scale``: :attr:`CountScale.speed_scale`)."""
+        return 0.0 if self.diff == 0 else f32(self.diff * scale)
 
 
 class WheelAngle:
@@ -150,16 +153,20 @@ class WheelAngle:
         self.last = 0
         self.pos = 0
 
-    def update(self, count: int) -> None:
+    def update(self, count: int, cpr: int) -> None:
         """``WheelAngle::update`` (its wrap loops equal Python's floor modulo)."""
         delta = wrap_i32(count - self.last)
         self.last = count
         if delta:
-            self.pos = (self.pos + delta) % ENCODER_CPR
+            self.pos = (self.pos + delta) % cpr
 
-    def rad(self) -> float:
+    def rescale(self, cpr: int) -> None:
+        """``WheelAngle::rescale``: new counts per revolution, ``pos`` of the last count."""
+        self.pos = self.last % cpr
+
+    def rad(self, s: CountScale) -> float:
         """``2*pi*pos/cpr``."""
-        return f32(self.pos * RAD_PER_COUNT)
+        return f32(self.pos * s.rad_per_count)
 
 
 _Q24_ONE = 1 << 24
@@ -190,12 +197,6 @@ def _clamp_q24(v: int) -> int:
     return _Q24_ONE if v > _Q24_ONE else (-_Q24_ONE if v < -_Q24_ONE else v)
 
 
-def _q8_counts(v: float) -> int:
-    """``Pid::q8_counts``: rad/s to Q8 counts per window, rounded half away from zero."""
-    c = f32(v * Q8_COUNTS_PER_RAD_S)
-    return int(f32(c + 0.5)) if c >= 0.0 else int(f32(c - 0.5))
-
-
 class Pid:
     """``Pid``: ``u = kff*sp + kp*e + I - kd*dw/dt``, anti-windup by conditional integration.
 
@@ -209,26 +210,28 @@ class Pid:
 
     __slots__ = (
         "have_prev", "integ", "kd_c", "kff", "ki_lim", "ki_q", "kp", "kp_lim", "kp_q",
-        "prev_meas", "saturated",
+        "prev_meas", "q8_per_rad_s", "saturated",
     )  # fmt: skip
 
     def __init__(self) -> None:
-        self.kp = self.kff = self.kd_c = 0.0
+        """All zero, as the firmware's memset: the device sets the gains (``set_gains``)."""
+        self.kp = self.kff = self.kd_c = self.q8_per_rad_s = 0.0
         self.kp_q = self.ki_q = 0
-        self.kp_lim = self.ki_lim = _PROD_LIM
+        self.kp_lim = self.ki_lim = 0
         self.integ = 0
         self.prev_meas = 0.0
         self.have_prev = False
         self.saturated = False
-        self.set_gains(PID_KP, PID_KI, PID_KD, PID_KFF)
 
-    def set_gains(self, kp: float, ki: float, kd: float, kff: float) -> None:
-        """``Pid::set_gains``: keeps the controller state."""
+    def set_gains(self, kp: float, ki: float, kd: float, kff: float, s: CountScale) -> None:
+        """``Pid::set_gains``: keeps the controller state; ``s`` says what a count means."""
         self.kp = kp
         self.kff = kff
-        self.kd_c = f32(f32(kd * RATE_HZ_F) * SPEED_SCALE)
-        self.kp_q = _gain_q(f32(kp * _KP_SCALE))
-        self.ki_q = _gain_q(f32(f32(ki * DT_F) * _KI_SCALE))
+        scale = s.speed_scale
+        self.q8_per_rad_s = f32(s.counts_per_rad_s * 256.0)
+        self.kd_c = f32(f32(kd * RATE_HZ_F) * scale)
+        self.kp_q = _gain_q(f32(kp * f32(scale * 262144.0)))  # 2^18
+        self.ki_q = _gain_q(f32(f32(ki * DT_F) * f32(scale * 4194304.0)))  # 2^22
         self.kp_lim = _PROD_LIM // self.kp_q if self.kp_q else _PROD_LIM
         self.ki_lim = _PROD_LIM // self.ki_q if self.ki_q else _PROD_LIM
 
@@ -245,9 +248,14 @@ class Pid:
         self.have_prev = False
         self.saturated = False
 
+    def q8_counts(self, v: float) -> int:
+        """``Pid::q8_counts``: rad/s to Q8 counts per window, rounded half away from zero."""
+        c = f32(v * self.q8_per_rad_s)
+        return int(f32(c + 0.5)) if c >= 0.0 else int(f32(c - 0.5))
+
     def update(self, sp: float, diff: int) -> float:
         """``Pid::update``: the duty for setpoint ``sp`` (rad/s) and the window difference."""
-        e = _q8_counts(sp) - diff * 256
+        e = self.q8_counts(sp) - diff * 256
         base = _duty_q24(f32(self.kff * sp)) + ((_mul_sat(e, self.kp_q, self.kp_lim) + 2) >> 2)
         if bits(self.kd_c) & 0x7FFF_FFFF:
             m = float(diff)

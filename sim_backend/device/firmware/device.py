@@ -14,7 +14,7 @@ from eccbridge import protocol as p
 
 from . import commands
 from .config import N_WHEELS, max_telemetry_hz
-from .config_defaults import BAUD, WATCHDOG_MS
+from .config_defaults import BAUD, CONTROL_RATE_HZ
 from .control import TickScheduler, f32, wrap_i32
 from .motion import Motion
 from .protocol_defs import (
@@ -22,6 +22,7 @@ from .protocol_defs import (
     EV_BOOT,
     EV_ESTOP,
     EV_HOST_TIMEOUT,
+    EV_SETTINGS_SAVED,
     TF_CONTROL_OVERRUN,
     TF_ESTOP,
     TF_HOST_TIMEOUT,
@@ -34,6 +35,7 @@ from .protocol_defs import (
 )
 from .report import Reporter, TxPort
 from .safety import EstopLatch, HostWatchdog
+from .settings import SETTINGS_SIZES, SettingsWriter, fields, settings_load
 from .sync import SyncOutput
 
 CAPABILITIES_FW = commands.CAPABILITIES_FW
@@ -67,15 +69,21 @@ class Device:
         port: TxPort,
         raw: tuple[int, int],
         reset_cause: int,
+        eeprom: bytes,
         *,
         baud: int = BAUD,
         board: int = BOARD_UNO,
         capabilities: int = CAPABILITIES_FW,
     ) -> None:
+        """``device_init``: ``eeprom`` the settings image at EEPROM address 0."""
         self.enc_offset = list(raw)
         self.count = [0] * N_WHEELS
         self.motion = Motion(raw)
-        self.host_wd = HostWatchdog(WATCHDOG_MS)
+        self.host_wd = HostWatchdog()
+        self.settings_status, self.settings = settings_load(eeprom, SETTINGS_SIZES)
+        """Where the settings came from (HELLO_REPLY.settings), and the record in force (bytes)."""
+        self.settings_out = SettingsWriter()
+        self.apply_settings()
         self.estop = EstopLatch()
         self.sched = TickScheduler()
         self.out = Reporter(port)
@@ -83,8 +91,6 @@ class Device:
         # AnswerMemory: (seq, type, nack, error, value) of the last answered command
         self.last: tuple[int, int, bool, int, int] | None = None
         self.tel_seq = 0
-        self.tel_n = 0
-        self.tel_countdown = 0
         self.rx_seen = 0
         self.reset_cause = reset_cause
         self.mcu_wdt_reset = bool(reset_cause & 0x08)
@@ -95,6 +101,36 @@ class Device:
         self.max_telemetry_hz_gt = self.max_telemetry_hz
         self.ground_truth = False
         self.on_telemetry: Callable[[int], None] | None = None
+        boot_hz = fields(self.settings).telemetry_hz
+        self.tel_n, _ = commands.telemetry_divider(boot_hz, CONTROL_RATE_HZ, self.max_telemetry_hz)
+        self.tel_countdown = 1
+
+    @property
+    def enc_reverse(self) -> tuple[bool, bool]:
+        """The settings' encoder polarities, as the sketch hands them to ``encoders_read``."""
+        return bool(self.settings[2]), bool(self.settings[3])
+
+    @property
+    def motor_reverse(self) -> tuple[bool, bool]:
+        """The settings' motor polarities, as the sketch hands them to ``motors_apply``."""
+        return bool(self.settings[4]), bool(self.settings[5])
+
+    def apply_settings(self) -> None:
+        """``device_apply_settings``: counts per revolution, gains, host watchdog in force."""
+        r = fields(self.settings)
+        mo = self.motion
+        mo.set_counts_per_rev(r.counts_per_rev)
+        mo.set_gains(0, r.kp0, r.ki0, r.kd0, r.kff0)
+        mo.set_gains(1, r.kp1, r.ki1, r.kd1, r.kff1)
+        self.host_wd.set_timeout(r.watchdog_ms)
+
+    def settings_write(self, now_us: int) -> tuple[int, int] | None:
+        """``device_settings_write`` (the EEPROM is ready, a write pending): the next byte, or
+        None when the record is stored (EVENT(SETTINGS_SAVED) queued)."""
+        byte = self.settings_out.next(self.settings)
+        if byte is None:
+            self.out.events.push(now_us, EV_SETTINGS_SAVED, 0, 0)
+        return byte
 
     def handle(self, f: p.Frame, now_us: int, raw: tuple[int, int]) -> None:
         """``commands_handle`` (:func:`.commands.handle`): one valid received frame."""
@@ -137,6 +173,7 @@ class Device:
     def _send_telemetry(self, t_us: int, link: LinkStats) -> None:
         mo = self.motion
         w0, w1 = mo.w
+        scale = mo.scale.speed_scale
         rx_total = (link.rx_errors + link.rx_overflows) & 0xFFFF
         flags = 0
         if self.host_wd.tripped:
@@ -158,8 +195,8 @@ class Device:
         if self.sync.pin:
             flags |= TF_SYNC_LED
         m = p.Telemetry(
-            t_us & 0xFFFF_FFFF, self.tel_seq, self.count[0], self.count[1], w0.est.w(),
-            w1.est.w(), w0.speed_setpoint(), w1.speed_setpoint(), duty_q15(w0.duty_out),
+            t_us & 0xFFFF_FFFF, self.tel_seq, self.count[0], self.count[1], w0.est.w(scale),
+            w1.est.w(scale), w0.speed_setpoint(), w1.speed_setpoint(), duty_q15(w0.duty_out),
             duty_q15(w1.duty_out), flags, w0.mode, w1.mode, self.sched.loop_max,
             self.sched.overruns, link.rx_errors & 0xFFFF, link.rx_overflows & 0xFFFF,
         )  # fmt: skip

@@ -7,7 +7,8 @@ left in ``Wheel.duty_out`` for the motor outputs.
 from __future__ import annotations
 
 from .config import N_WHEELS
-from .control import Pid, SpeedEstimator, WheelAngle
+from .config_defaults import ENCODER_CPR
+from .control import CountScale, Pid, SpeedEstimator, WheelAngle
 from .profile import ProfileRun, ProfileTable
 from .protocol_defs import (
     EV_PROFILE_ABORTED,
@@ -53,10 +54,23 @@ class Wheel:
 class Motion:
     """``Motion``: the per-wheel state machine (IDLE / DUTY / SPEED / PROFILE) and the tick."""
 
-    __slots__ = ("w",)
+    __slots__ = ("scale", "w")
 
     def __init__(self, raw: tuple[int, int]) -> None:
+        """``Motion::init``; the device sets the counts per revolution and the gains next."""
         self.w = [Wheel(raw[i]) for i in range(N_WHEELS)]
+        self.scale = CountScale(ENCODER_CPR)
+        """Both wheels' encoders (the settings' counts_per_rev)."""
+
+    def set_counts_per_rev(self, cpr: int) -> None:
+        """``Motion::set_counts_per_rev``: the angles follow; set the gains again after."""
+        self.scale.set(cpr)
+        for h in self.w:
+            h.angle.rescale(cpr)
+
+    def set_gains(self, i: int, kp: float, ki: float, kd: float, kff: float) -> None:
+        """``Motion::set_gains``: wheel ``i``'s gains at the present counts per revolution."""
+        self.w[i].pid.set_gains(kp, ki, kd, kff, self.scale)
 
     def _abort_profile(self, i: int, q: EventQueue, t_us: int) -> None:
         if self.w[i].run.running:
@@ -66,7 +80,7 @@ class Motion:
     def _enter_closed(self, i: int) -> None:
         h = self.w[i]
         if not h.closed:
-            h.pid.start(h.duty_out, h.est.w())
+            h.pid.start(h.duty_out, h.est.w(self.scale.speed_scale))
             h.closed = True
 
     def set_duty(self, i: int, duty: float, q: EventQueue, t_us: int) -> None:
@@ -134,12 +148,13 @@ class Motion:
 
     def tick(self, raw: tuple[int, int], count: list[int], q: EventQueue, t_us: int) -> None:
         """One control tick: speed estimates, profiles, PIDs; leaves ``duty_out`` per wheel."""
+        s = self.scale
         for i in range(N_WHEELS):
             h = self.w[i]
             h.est.update(raw[i])
-            h.angle.update(count[i])
+            h.angle.update(count[i], s.cpr)
             if h.mode == MODE_PROFILE and h.run.running:
-                more, v = h.run.step(h.table, h.angle.rad())
+                more, v = h.run.step(h.table, h.angle.rad(s))
                 if h.closed:
                     h.setpoint = v
                 else:

@@ -7,7 +7,7 @@ it mirrors.
 
 # Limits
 PROTOCOL_VERSION = 2  # HELLO.protocol_version of this table.
-SCHEMA_HASH = 0x428E57A1  # CRC-32 of the schema text (section 7).
+SCHEMA_HASH = 0x2224BC3E  # CRC-32 of the schema text (section 7).
 PROTO_HEADER_SIZE = 4  # type, flags, seq (u16)
 PROTO_CRC_SIZE = 2  # CRC-16, little-endian
 PROTO_MIN_RAW = 6  # header + CRC, empty payload
@@ -21,6 +21,8 @@ WATCHDOG_MAX_MS = 10000  # SET_WATCHDOG's upper bound
 SYNC_MIN_TICKS = 50  # shortest sync interval, ticks
 SYNC_SPAN_MASK = 127  # sync interval: min + (x & mask)
 SYNC_BOOT_STATE = 0xACE1  # sync generator after boot
+COUNTS_PER_REV_MIN = 4  # settings: fewest counts/rev
+SETTINGS_VERSION = 1  # the settings record's layout
 
 # Message types (header byte 0).
 MSG_HELLO = 0x01
@@ -38,11 +40,15 @@ MSG_PROFILE_BEGIN = 0x0C
 MSG_PROFILE_DATA = 0x0D
 MSG_PROFILE_START = 0x0E
 MSG_SET_SYNC = 0x0F
+MSG_GET_SETTINGS = 0x10
+MSG_SET_SETTINGS = 0x11
+MSG_RESET_SETTINGS = 0x12
 MSG_HELLO_REPLY = 0x40
 MSG_ACK = 0x41
 MSG_NACK = 0x42
 MSG_TELEMETRY = 0x43
 MSG_EVENT = 0x44
+MSG_SETTINGS = 0x45
 MSG_GROUND_TRUTH = 0x70
 
 # Header flags bits.
@@ -85,6 +91,7 @@ EV_ESTOP_CLEARED = 4
 EV_PROFILE_DONE = 5
 EV_PROFILE_ABORTED = 6
 EV_SYNC_EDGE = 7
+EV_SETTINGS_SAVED = 8
 
 # HELLO_REPLY.board ids.
 BOARD_UNO = 1
@@ -99,6 +106,7 @@ CAP_GROUND_TRUTH = 0x00000008
 CAP_HW_WATCHDOG = 0x00000010
 CAP_RT_ESTOP = 0x00000020
 CAP_SYNC_OUTPUT = 0x00000040
+CAP_SETTINGS = 0x00000080
 
 # Wheel mask bits (mask fields).
 MASK_WHEEL0 = 0x01
@@ -114,6 +122,12 @@ PK_DUTY_ANGLE = 3
 # PROFILE_BEGIN.options bits.
 PO_REPEAT = 0x01
 PO_HOLD = 0x02
+
+# HELLO_REPLY.settings.
+SETTINGS_STORED = 0
+SETTINGS_MIGRATED = 1
+SETTINGS_BLANK = 2
+SETTINGS_CORRUPT = 3
 
 # Payload sizes in bytes, per type
 PL_HELLO = 6
@@ -131,9 +145,13 @@ PL_PROFILE_BEGIN = 8
 PL_PROFILE_DATA = 52
 PL_PROFILE_START = 1
 PL_SET_SYNC = 3
-PL_HELLO_REPLY = 30
+PL_GET_SETTINGS = 0
+PL_SET_SETTINGS = 54
+PL_RESET_SETTINGS = 0
+PL_HELLO_REPLY = 31
 PL_ACK = 8
 PL_NACK = 8
 PL_TELEMETRY = 48
 PL_EVENT = 8
+PL_SETTINGS = 56
 PL_GROUND_TRUTH = 52

@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "ports": ("ports", "List the serial ports of this machine."),
     "info": ("info", "Handshake with a rig and print what it reports."),
     "stop": ("stop", "Stop both wheels of a rig."),
+    "config": ("config", "Read or change the settings kept on a rig's board."),
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
     "goto": ("goto", "Drive the body to a target displacement and stop there."),
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),

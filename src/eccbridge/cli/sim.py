@@ -54,6 +54,7 @@ _VALUE_OPTIONS = (
     ("--fault-dir", "fault_dir", "DIR", "Corrupt/drop: both, to_device or to_host [both]."),
     ("--seed", "seed", "N", "Seed of the fault generator [0]."),
     ("--firmware", "firmware", "PATH.elf", "Run this firmware ELF in simavr (lockstep physics)."),
+    ("--eeprom", "eeprom", "FILE", "Keep the board's EEPROM (its settings) in FILE, 1024 bytes."),
     (
         "--model",
         "model",

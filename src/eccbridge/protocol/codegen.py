@@ -23,7 +23,7 @@ from pathlib import Path
 from eccbridge.protocol.firmware_options import OPTIONS, Option
 from eccbridge.protocol.messages import Array, FieldLayout, MessageSpec, Record
 from eccbridge.protocol.schema import schema_hash
-from eccbridge.protocol.table import ENUMS, LIMITS, EnumSpec, messages
+from eccbridge.protocol.table import ENUMS, LIMITS, PACKED, EnumSpec, messages
 
 SKETCH = Path("firmware/arduino/eccbridge")
 PORT = Path("sim_backend/device/firmware")
@@ -237,15 +237,36 @@ def protocol_defs_h() -> str:
         out.append(f"struct {_struct_name(s)} {{")
         out += [_member_decl(s, f) for f in s.layout]
         out += ["};", ""]
+    packed = [sp for sp in specs if sp.name in PACKED]
+    if packed:
+        out += [
+            *_comment_block(
+                "Packed structs of a wire layout, for messages whose payload the firmware keeps"
+                " as it is: on the AVR and on the hosts it is tested on (little-endian, IEEE 754"
+                " binary32, checked below) these bytes are the payload's.",
+                "//",
+            ),
+            "#if __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__",
+            '#error "the packed wire-layout structs need a little-endian target"',
+            "#endif",
+            "",
+        ]
+    for sp in packed:
+        out.append(f"struct __attribute__((packed)) Packed{sp.cls.__name__} {{")
+        out += [_member_decl(sp, f) for f in sp.layout]
+        out += ["};", ""]
     out += [
         RULE,
         "// Layout checks",
         "",
         "// A member m holds a wire type's values exactly: its size, and signed or not (an integer",
         "// type turns 0.5 into 0).",
-        "#define PROTO_IS_UNSIGNED(m, n) (sizeof(m) == (n) && (decltype(m))-1 > 0)",
-        "#define PROTO_IS_SIGNED(m, n) (sizeof(m) == (n) && (decltype(m))-1 < 0)",
-        "#define PROTO_IS_F32(m) (sizeof(m) == 4 && (decltype(m))0.5f != 0)",
+        "template <typename T> struct ProtoValue { typedef T type; };  // decltype's T& -> T",
+        "template <typename T> struct ProtoValue<T&> { typedef T type; };",
+        "#define PROTO_T(m) ProtoValue<decltype(m)>::type",
+        "#define PROTO_IS_UNSIGNED(m, n) (sizeof(m) == (n) && (PROTO_T(m))-1 > 0)",
+        "#define PROTO_IS_SIGNED(m, n) (sizeof(m) == (n) && (PROTO_T(m))-1 < 0)",
+        "#define PROTO_IS_F32(m) (sizeof(m) == 4 && (PROTO_T(m))0.5f != 0)",
         'static_assert(sizeof(float) == 4, "f32 fields need a 32-bit float");',
     ]
     for rec in _records():
@@ -258,6 +279,14 @@ def protocol_defs_h() -> str:
             out += _message_asserts(s)
         else:
             out.append(f'static_assert(PL_{s.name} == 0, "{s.name}: no payload");')
+    for sp in packed:
+        struct = f"Packed{sp.cls.__name__}"
+        out.append(f'static_assert(sizeof({struct}) == PL_{sp.name}, "{struct}: size");')
+        for f in sp.layout:
+            out.append(
+                f"static_assert(offsetof({struct}, {f.name}) == {_off(sp, f)},"
+                f' "{struct}::{f.name}");'
+            )
     out += [
         "",
         RULE,

@@ -1,5 +1,9 @@
 """The firmware's compile-time options and their defaults: one table for the sketch and its port.
 
+Those that are also fields of the settings record (docs/protocol.md 3.2: counts per revolution,
+polarities, gains, watchdog, telemetry rate) are the record's defaults: what a blank or corrupt
+EEPROM gives, and what RESET_SETTINGS stores.
+
 ``config_defaults.h`` in the sketch (``#ifndef`` guarded, so ``-DECCB_NAME=value`` or a
 ``#define`` in ``config.h`` overrides any of them) and the Python port's
 ``sim_backend/device/firmware/config_defaults.py`` are both generated from :data:`OPTIONS` by
@@ -152,6 +156,13 @@ OPTIONS: tuple[Option, ...] = (
         500,
         "int",
         "Host watchdog at boot, ms (SET_WATCHDOG changes it, 50..10000).",
+    ),
+    Option(
+        "Telemetry",
+        "TELEMETRY_HZ",
+        0,
+        "int",
+        "Telemetry rate at boot, Hz (0 = off until SET_TELEMETRY).",
     ),
     Option(
         "Diagnostics",

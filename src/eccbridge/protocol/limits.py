@@ -18,3 +18,12 @@ SYNC_SPAN_MASK = 127
 """The interval is ``SYNC_MIN_TICKS + (x & SYNC_SPAN_MASK)`` for the generator's next state x."""
 SYNC_BOOT_STATE = 0xACE1
 """The sync generator's state after boot."""
+
+COUNTS_PER_REV_MIN = 4
+"""Fewest encoder counts per revolution the settings accept (one quadrature cycle)."""
+SETTINGS_VERSION = 1
+"""Version of the settings record's layout in non-volatile memory (docs/firmware.md).
+
+Fields are only ever appended: a record of an earlier version is a prefix of this one's, read
+field by field on boot, the fields it lacks taking their defaults (``SettingsStatus.MIGRATED``).
+"""

@@ -121,11 +121,15 @@ class MsgType(IntEnum):
     PROFILE_DATA = 0x0D
     PROFILE_START = 0x0E
     SET_SYNC = 0x0F
+    GET_SETTINGS = 0x10
+    SET_SETTINGS = 0x11
+    RESET_SETTINGS = 0x12
     HELLO_REPLY = 0x40
     ACK = 0x41
     NACK = 0x42
     TELEMETRY = 0x43
     EVENT = 0x44
+    SETTINGS = 0x45
     GROUND_TRUTH = 0x70
 
 
@@ -183,6 +187,7 @@ class EventCode(IntEnum):
     PROFILE_DONE = 5
     PROFILE_ABORTED = 6
     SYNC_EDGE = 7
+    SETTINGS_SAVED = 8
 
 
 class Board(IntEnum):
@@ -203,6 +208,16 @@ class Capability(IntFlag):
     HW_WATCHDOG = 1 << 4
     RT_ESTOP = 1 << 5
     SYNC_OUTPUT = 1 << 6
+    SETTINGS = 1 << 7
+
+
+class SettingsStatus(IntEnum):
+    """``HELLO_REPLY.settings``: where the settings in force came from (spec §3.2)."""
+
+    STORED = 0
+    MIGRATED = 1
+    BLANK = 2
+    CORRUPT = 3
 
 
 class WheelMask(IntFlag):
@@ -327,6 +342,40 @@ class ProfileStart(NamedTuple):
     mask: U8
 
 
+NAME_BYTES = 12
+"""Length of the settings record's ``name`` (ASCII, zero-padded)."""
+Name = Annotated[bytes, Array("u8", NAME_BYTES)]
+
+
+class GetSettings(NamedTuple):
+    """Asks for the settings record; answered with :class:`Settings`."""
+
+
+class SetSettings(NamedTuple):
+    """A whole settings record to put in force and store (spec §3.2)."""
+
+    counts_per_rev: U16
+    enc0_reverse: U8
+    enc1_reverse: U8
+    motor0_reverse: U8
+    motor1_reverse: U8
+    watchdog_ms: U16
+    telemetry_hz: U16
+    kp0: F32
+    ki0: F32
+    kd0: F32
+    kff0: F32
+    kp1: F32
+    ki1: F32
+    kd1: F32
+    kff1: F32
+    name: Name
+
+
+class ResetSettings(NamedTuple):
+    """Puts the device's default settings in force and stores them."""
+
+
 class SetSync(NamedTuple):
     """Starts (``enable`` 1) or stops (0) the sync output; ``seed`` 0 keeps the generator."""
 
@@ -356,6 +405,7 @@ class HelloReply(NamedTuple):
     watchdog_ms: U16
     baud: U32
     capabilities: U32
+    settings: U8
 
 
 class Ack(NamedTuple):
@@ -407,6 +457,32 @@ class Event(NamedTuple):
     detail: U16
 
 
+class Settings(NamedTuple):
+    """The settings record in force, answering GET_SETTINGS ``cmd_seq`` (fields as SetSettings)."""
+
+    cmd_seq: U16
+    counts_per_rev: U16
+    enc0_reverse: U8
+    enc1_reverse: U8
+    motor0_reverse: U8
+    motor1_reverse: U8
+    watchdog_ms: U16
+    telemetry_hz: U16
+    kp0: F32
+    ki0: F32
+    kd0: F32
+    kff0: F32
+    kp1: F32
+    ki1: F32
+    kd1: F32
+    kff1: F32
+    name: Name
+
+    def record(self) -> SetSettings:
+        """The record without ``cmd_seq``: what SET_SETTINGS would send back."""
+        return SetSettings(*self[1:])
+
+
 # ---------------------------------------------------------------------------------------------
 # Simulated devices only
 
@@ -447,11 +523,15 @@ Message = (
     | ProfileData
     | ProfileStart
     | SetSync
+    | GetSettings
+    | SetSettings
+    | ResetSettings
     | HelloReply
     | Ack
     | Nack
     | Telemetry
     | Event
+    | Settings
     | GroundTruth
 )
 """Any message of protocol version 2."""
@@ -613,11 +693,15 @@ MESSAGES: tuple[MessageSpec, ...] = tuple(
         (MsgType.PROFILE_DATA, ProfileData),
         (MsgType.PROFILE_START, ProfileStart),
         (MsgType.SET_SYNC, SetSync),
+        (MsgType.GET_SETTINGS, GetSettings),
+        (MsgType.SET_SETTINGS, SetSettings),
+        (MsgType.RESET_SETTINGS, ResetSettings),
         (MsgType.HELLO_REPLY, HelloReply),
         (MsgType.ACK, Ack),
         (MsgType.NACK, Nack),
         (MsgType.TELEMETRY, Telemetry),
         (MsgType.EVENT, Event),
+        (MsgType.SETTINGS, Settings),
         (MsgType.GROUND_TRUTH, GroundTruth),
     )
 )

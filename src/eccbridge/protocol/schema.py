@@ -15,7 +15,7 @@ from collections.abc import Iterable
 from eccbridge.protocol.messages import MESSAGES
 
 PROTOCOL_VERSION = 2
-SCHEMA_HASH = 0x428E57A1
+SCHEMA_HASH = 0x2224BC3E
 
 
 def schema_line(type_id: int, name: str, fields: Iterable[tuple[str, str]]) -> str:

@@ -30,6 +30,7 @@ from eccbridge.protocol.messages import (
     MsgType,
     ProfileKind,
     ProfileOption,
+    SettingsStatus,
     TelemetryFlag,
     WheelMask,
     WheelMode,
@@ -70,6 +71,7 @@ ENUMS: tuple[EnumSpec, ...] = (
     EnumSpec(WheelMask, "MASK_", "u8", "Wheel mask bits (mask fields).", hex_digits=2),
     EnumSpec(ProfileKind, "PK_", "u8", "PROFILE_BEGIN.kind (section 4.1).", "ProtoProfileKind"),
     EnumSpec(ProfileOption, "PO_", "u8", "PROFILE_BEGIN.options bits.", hex_digits=2),
+    EnumSpec(SettingsStatus, "SETTINGS_", "u8", "HELLO_REPLY.settings.", "ProtoSettingsStatus"),
 )
 
 
@@ -100,7 +102,15 @@ LIMITS: tuple[Limit, ...] = (
     Limit("SYNC_MIN_TICKS", limits.SYNC_MIN_TICKS, "u8", "shortest sync interval, ticks"),
     Limit("SYNC_SPAN_MASK", limits.SYNC_SPAN_MASK, "u8", "sync interval: min + (x & mask)"),
     Limit("SYNC_BOOT_STATE", limits.SYNC_BOOT_STATE, "u16", "sync generator after boot", 4),
+    Limit("COUNTS_PER_REV_MIN", limits.COUNTS_PER_REV_MIN, "u16", "settings: fewest counts/rev"),
+    Limit("SETTINGS_VERSION", limits.SETTINGS_VERSION, "u8", "the settings record's layout"),
 )
+
+
+PACKED: tuple[str, ...] = ("SET_SETTINGS",)
+"""Messages that also get a packed struct of their wire layout (``Packed<Name>``) in C++: the
+firmware keeps the settings record as those bytes (in RAM, EEPROM and on the wire alike), which
+saves it an encoder and a decoder."""
 
 
 def messages() -> tuple[MessageSpec, ...]:

@@ -36,7 +36,7 @@ import math
 import threading
 import time
 import types
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from types import TracebackType
 
@@ -44,7 +44,7 @@ import serial
 
 from eccbridge import protocol as p
 from eccbridge.errors import EccbridgeError, UsageError
-from eccbridge.rig import interrupt
+from eccbridge.rig import interrupt, settings
 from eccbridge.rig.errors import (
     DeviceRefusedError,
     HostTimeoutError,
@@ -91,7 +91,7 @@ class _Pending:
 
     seq: int
     type: int
-    answer: p.Ack | p.Nack | p.HelloReply | None = None
+    answer: p.Ack | p.Nack | p.HelloReply | p.Settings | None = None
     heartbeat: bool = False
     deadline: float = 0.0
     sent_at: float = 0.0
@@ -575,6 +575,12 @@ class Rig:
         went unanswered, :class:`RigConnectionError` when the port is lost. ``STOP`` and
         ``ESTOP`` are sent even after the device stopped on its own (see the module's notes).
         """
+        answer = self._request(msg, timeout_s)
+        assert isinstance(answer, p.Ack), answer
+        return answer
+
+    def _request(self, msg: p.Message, timeout_s: float | None = None) -> p.Ack | p.Settings:
+        """:meth:`command` for any command: its answer, ``SETTINGS`` for ``GET_SETTINGS``."""
         if isinstance(msg, p.Estop):
             return self._exchange(msg, timeout_s)
         check = self._raise_if_lost if isinstance(msg, p.Stop) else self.check
@@ -609,7 +615,7 @@ class Rig:
         self._remember(msg)
         return ack
 
-    def _exchange(self, msg: p.Message, timeout_s: float | None = None) -> p.Ack:
+    def _exchange(self, msg: p.Message, timeout_s: float | None = None) -> p.Ack | p.Settings:
         """One command's send/wait/retransmit cycle; the caller owns the command lock."""
         timeout = self.command_timeout_s if timeout_s is None else timeout_s
         type_ = p.message_type(msg)
@@ -647,7 +653,7 @@ class Rig:
             )
         if isinstance(answer, p.Nack):
             raise DeviceRefusedError(describe_nack(answer, msg), answer.error)
-        assert isinstance(answer, p.Ack)
+        assert isinstance(answer, p.Ack | p.Settings)
         return answer
 
     def _remember(self, msg: p.Message) -> None:
@@ -740,9 +746,76 @@ class Rig:
         """
         if not 0 <= seed <= 0xFFFF:
             raise UsageError(f"sync seed must be 0..65535, not {seed}")
-        if self.info is not None and not self.info.has(p.Capability.SYNC_OUTPUT):
-            raise UsageError(f"{self.port_name}: the device has no sync output")
+        self._need(p.Capability.SYNC_OUTPUT, "sync output")
         self.command(p.SetSync(int(enabled), seed))
+
+    # settings kept on the device (docs/protocol.md 3.2; names and files: eccbridge.rig.settings)
+
+    def get_settings(self) -> p.SetSettings:
+        """The settings record in force on the device."""
+        self._need(p.Capability.SETTINGS, "a settings record")
+        answer = self._request(p.GetSettings())
+        assert isinstance(answer, p.Settings)
+        return answer.record()
+
+    def set_settings(self, record: p.SetSettings, *, timeout_s: float = 5.0) -> None:
+        """Put ``record`` in force (the device stops both wheels first) and wait until the device
+        has stored it (``EVENT(SETTINGS_SAVED)``, within ``timeout_s`` rig seconds)."""
+        self._need(p.Capability.SETTINGS, "a settings record")
+        settings.check(record)  # the host's checks say more than the device's NACK
+        self._store_settings(record, timeout_s)
+
+    def update_settings(
+        self, changes: Mapping[str, settings.Value], *, timeout_s: float = 5.0
+    ) -> p.SetSettings:
+        """Change the named settings (``{"kp0": 0.2, "name": "rig 2"}``), keep the others, store;
+        returns the record now in force."""
+        record = settings.with_changes(self.get_settings(), changes)
+        self._store_settings(record, timeout_s)
+        return record
+
+    def reset_settings(self, *, timeout_s: float = 5.0) -> p.SetSettings:
+        """The firmware's default settings, in force and stored; returns them."""
+        self._need(p.Capability.SETTINGS, "a settings record")
+        self._store_settings(None, timeout_s)
+        return self.get_settings()
+
+    def _store_settings(self, record: p.SetSettings | None, timeout_s: float) -> None:
+        """SET_SETTINGS (RESET_SETTINGS for None), then the wait for SETTINGS_SAVED."""
+        saved: list[p.Event] = []
+
+        def listener(ev: p.Event) -> None:
+            if ev.event == p.EventCode.SETTINGS_SAVED:
+                saved.append(ev)
+
+        self.add_event_listener(listener)  # before the command: the event may follow at once
+        try:
+            self.command(p.ResetSettings() if record is None else record)
+            if not self._wait(lambda: bool(saved) or self._lost is not None, timeout_s):
+                raise RigTimeoutError(
+                    f"{self.port_name}: the settings are in force but the device did not report "
+                    f"them stored within {timeout_s:g} s"
+                )
+        finally:
+            with self._cv:
+                self._event_listeners = tuple(x for x in self._event_listeners if x is not listener)
+        self.check()
+        self._motion.clear()  # the device stopped both wheels
+        if self.info is not None:
+            stored = record or self.get_settings()
+            self.info = DeviceInfo(
+                self.info.port,
+                self.info.reply._replace(
+                    counts_per_rev=stored.counts_per_rev,
+                    watchdog_ms=stored.watchdog_ms,
+                    settings=int(p.SettingsStatus.STORED),
+                ),
+            )
+            self._hb_interval_s = max(0.01, stored.watchdog_ms / 1000.0 / 5.0)
+
+    def _need(self, cap: p.Capability, what: str) -> None:
+        if self.info is not None and not self.info.has(cap):
+            raise UsageError(f"{self.port_name}: the device has no {what}")
 
     def wait_event(self, code: int, timeout_s: float, wheel: int | None = None) -> p.Event | None:
         """The next EVENT with ``code`` (and ``wheel``) within ``timeout_s`` rig seconds."""
@@ -883,10 +956,14 @@ class Rig:
             self._answer((msg.cmd_seq, msg.cmd_type), msg)
         elif isinstance(msg, p.HelloReply):
             self._answer((msg.hello_seq, int(p.MsgType.HELLO)), msg)
+        elif isinstance(msg, p.Settings):
+            self._answer((msg.cmd_seq, int(p.MsgType.GET_SETTINGS)), msg)
         elif isinstance(msg, p.Event):
             self._on_event(msg)
 
-    def _answer(self, key: tuple[int, int], msg: p.Ack | p.Nack | p.HelloReply) -> None:
+    def _answer(
+        self, key: tuple[int, int], msg: p.Ack | p.Nack | p.HelloReply | p.Settings
+    ) -> None:
         with self._cv:
             pending = self._pendings.get(key)
             if pending is None or pending.answer is not None:

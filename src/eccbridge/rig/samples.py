@@ -12,6 +12,17 @@ from dataclasses import dataclass, field
 from eccbridge import protocol as p
 
 Q15 = 32767.0
+SETTINGS_STATUS: dict[int, str] = {
+    p.SettingsStatus.STORED: "stored",
+    p.SettingsStatus.MIGRATED: "migrated from an earlier firmware's record",
+    p.SettingsStatus.BLANK: "none stored: the defaults (blank EEPROM)",
+    p.SettingsStatus.CORRUPT: "unreadable: the defaults (corrupt EEPROM)",
+}
+
+
+def settings_status_text(status: int) -> str:
+    """``HELLO_REPLY.settings`` in words."""
+    return SETTINGS_STATUS.get(status, f"status {status}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +77,7 @@ class DeviceInfo:
             f"watchdog_ms: {r.watchdog_ms}",
             f"baud: {r.baud}",
             f"capabilities: {caps}",
+            f"settings: {settings_status_text(r.settings)}",
         ]
 
 
