@@ -356,7 +356,9 @@ def test_telemetry_reports_commanded_state(client: RawClient) -> None:
 
 def test_reset_encoders_zeroes_the_counts(client: RawClient) -> None:
     telemetry_on(client, 20)
-    client.ack(p.SetDuty(3, 1.0, 1.0))
+    # Not both at full drive: that lifts the planar body off its feet, its model stops, and
+    # a device shared with later tests would move no more.
+    client.ack(p.SetDuty(3, 0.8, 1.0))
     client.messages(p.Telemetry, 2.0, 10)  # half a second of turning
     client.ack(p.Stop())
     recent: list[p.Telemetry] = []
