@@ -1,7 +1,14 @@
-"""Defaults from the config file and the environment: command line > environment > file."""
+"""``eccbridge config PORT get|set|reset|export|import`` on simulated rigs that keep an EEPROM file.
+
+A simulated board's EEPROM in a file (``sim://?eeprom=PATH``) outlives the port: what one
+command stores the next one finds, on the virtual device and on the firmware in simavr, and the
+two read each other's file (one layout, docs/firmware.md).
+"""
 
 from __future__ import annotations
 
+import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -9,135 +16,101 @@ from click.testing import CliRunner
 
 from eccbridge.cli import main
 
-SIM = "sim://?lockstep=1"
+sys.path.insert(0, str(Path(__file__).parent / "conformance"))
+from backends import firmware_elf
 
 
-def invoke(*args: str, env: dict[str, str] | None = None) -> tuple[int, str, str]:
-    result = CliRunner().invoke(main, list(args), env=env)
+def config(port: str, *args: str) -> tuple[int, str, str]:
+    result = CliRunner().invoke(main, ["config", port, *args])
     return result.exit_code, result.stdout, result.stderr
 
 
-def _baud_seen(monkeypatch: pytest.MonkeyPatch) -> list[int]:
-    """Record the baud ``info`` opens the rig with (a URL ignores it, so look at the call)."""
-    import eccbridge.cli.info as info
-
-    seen: list[int] = []
-    original = info.open_rig
-
-    def spy(port: str, baud: int, *args: object, **kwargs: object) -> object:
-        seen.append(baud)
-        return original(port, baud, *args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(info, "open_rig", spy)
-    return seen
+def url(eeprom: Path, extra: str = "") -> str:
+    return f"sim://?lockstep=1&eeprom={eeprom}{extra}"
 
 
-def test_precedence_command_line_environment_file(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    seen = _baud_seen(monkeypatch)
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("baud = 57600\n")
-    assert invoke("--config", str(cfg), "info", SIM)[0] == 0
-    assert invoke("--config", str(cfg), "info", SIM, env={"ECCBRIDGE_BAUD": "38400"})[0] == 0
-    code, _, err = invoke(
-        "--config", str(cfg), "info", SIM, "--baud", "9600", env={"ECCBRIDGE_BAUD": "38400"}
-    )
-    assert code == 0, err
-    assert invoke("info", SIM)[0] == 0  # no file, no variable: the built-in default
-    assert seen == [57600, 38400, 9600, 115200]
+def values(out: str) -> dict[str, str]:
+    rows = [line.split(" = ", 1) for line in out.splitlines() if " = " in line]
+    return {k.strip(): v for k, v in rows}
 
 
-def test_default_path_and_the_environment_variable(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    seen = _baud_seen(monkeypatch)
-    xdg = tmp_path / "xdg"
-    (xdg / "eccbridge").mkdir(parents=True)
-    (xdg / "eccbridge" / "config.toml").write_text("baud = 19200\n")
-    other = tmp_path / "other.toml"
-    other.write_text("baud = 4800\n")
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(xdg))
-    assert invoke("info", SIM)[0] == 0
-    assert invoke("info", SIM, env={"ECCBRIDGE_CONFIG": str(other)})[0] == 0
-    assert seen == [19200, 4800]
+def test_get_set_and_keep_between_runs(tmp_path: Path) -> None:
+    eeprom = tmp_path / "rig.eeprom"
+    code, out, _ = config(url(eeprom), "get")
+    assert code == 0 and "none stored" in out.splitlines()[0]
+    assert values(out)["counts_per_rev"] == "1920" and values(out)["name"] == ""
+    code, out, _ = config(url(eeprom), "set", "kp0=0.15", "name=bench rig", "enc1_reverse=true")
+    assert code == 0 and "3 setting(s) set" in out
+    assert eeprom.stat().st_size == 1024
+    code, out, _ = config(url(eeprom), "get")  # a new port, a new device: the file's settings
+    assert code == 0 and "stored" in out.splitlines()[0]
+    got = values(out)
+    assert (got["kp0"], got["name"], got["enc1_reverse"]) == ("0.15", "bench rig", "true")
+    code, out, _ = config(url(eeprom), "get", "kp0")
+    assert (code, out) == (0, "0.15\n")
+    code, out, _ = config(url(eeprom), "get", "--json")
+    doc = json.loads(out)
+    assert doc["status"] == "stored" and doc["settings"]["kp0"] == 0.15
+    assert doc["settings"]["enc1_reverse"] is True and doc["settings"]["counts_per_rev"] == 1920
 
 
-def test_a_command_table_and_the_port(tmp_path: Path) -> None:
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(
-        f'port = "{SIM}"\n[run]\nprofile = "w0=duty:-1@2rev"\nno-progress = true\n'
-        "[goto]\ntolerance = 0.02\n"
-    )
-    code, out, err = invoke("--config", str(cfg), "run")
-    assert code == 0, err
-    assert "revolutions: w0 -2.0" in out and err == ""  # no progress bar: the file said so
-    code, out, err = invoke("--config", str(cfg), "run", "--profile", "w0=duty:-1@1rev")
-    assert code == 0 and "revolutions: w0 -1.0" in out
-    code, out, err = invoke("--config", str(cfg), "run", "sim://?lockstep=1&mu=0.5")
-    assert code == 0, err  # PORT on the command line wins over the file's port, no conflict
+def test_export_import_and_reset(tmp_path: Path) -> None:
+    eeprom = tmp_path / "rig.eeprom"
+    assert config(url(eeprom), "set", "watchdog_ms=800", "kff1=0.04")[0] == 0
+    export = tmp_path / "rig.toml"
+    code, out, _ = config(url(eeprom), "export", str(export))
+    assert code == 0 and export.is_file()
+    text = export.read_text()
+    assert "watchdog_ms = 800" in text and "kff1 = 0.04" in text
+    assert config(url(eeprom), "reset")[0] == 0
+    assert values(config(url(eeprom), "get")[1])["watchdog_ms"] == "500"
+    code, out, _ = config(url(eeprom), "import", str(export))
+    assert code == 0
+    assert values(config(url(eeprom), "get")[1])["watchdog_ms"] == "800"
+    code, out, _ = config(url(eeprom), "export", "-")
+    assert code == 0 and out.startswith("# eccbridge settings of") and "kff1 = 0.04" in out
 
 
 @pytest.mark.parametrize(
-    ("text", "needle"),
+    ("args", "message"),
     [
-        ("baud = \n", "Invalid value"),
-        ("[run\n", "Expected ']'"),
-        ("baudd = 9600\n", "baudd: not an option of any command"),
-        ("[runn]\nrate = 5\n", "[runn] is not a command"),
-        ("[run]\ntarget = 0.1\n", "[run] target: not an option of eccbridge run"),
-        ("[run]\nrate = 'fast'\n", "[run] rate: 'fast' is not a valid integer"),
-        ("baud = 0\n", "baud: 0 is not in the range"),
-        ("[track.bogus]\ndpi = 100\n", "[track.bogus] is not a command"),
-        ("[track]\ndpi = 50\n", "[track] dpi: 50 is not in the range"),
-        (
-            "[track.markers]\nrate = 5\n",
-            "[track.markers] rate: not an option of eccbridge track markers",
-        ),
+        (["set", "watchdog_ms=20"], "watchdog_ms must be 50..10000, not 20"),
+        (["set", "kp0=-1"], "setting kp0: a finite number >= 0"),
+        (["set", "enc0_reverse=maybe"], "enc0_reverse: 0/1 or true/false"),
+        (["set", "cpr=1000"], "unknown setting 'cpr'"),
+        (["set", "name=" + "x" * 13], "up to 12 printable ASCII characters"),
+        (["set", "kp0"], "set wants NAME=VALUE"),
+        (["set"], "set needs NAME=VALUE"),
+        (["get", "nosuch"], "unknown setting 'nosuch'"),
+        (["import", "/nonexistent/rig.toml"], "cannot read /nonexistent/rig.toml"),
+        (["frob"], "Invalid value for 'ACTION'"),
     ],
 )
-def test_a_bad_file_is_one_line_exit_2(tmp_path: Path, text: str, needle: str) -> None:
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(text)
-    code, out, err = invoke("--config", str(cfg), "info", SIM)
-    assert code == 2 and out == ""
-    assert err.count("\n") == 1 and err.startswith(f"eccbridge: error: config file {cfg}")
-    assert needle in err
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, args: list[str], message: str) -> None:
+    code, out, err = config(url(tmp_path / "e"), *args)
+    assert code == 2, (out, err)
+    assert err.startswith("eccbridge: error: ") and message in err and err.count("\n") == 1
 
 
-def test_a_subcommands_table(tmp_path: Path) -> None:
-    """``[track.markers]`` for one subcommand; ``[track]`` for all of track's; deeper wins."""
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("dpi = 90\n[track]\ndpi = 100\n")
-    code, out, err = invoke(
-        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "a.png")
-    )
-    assert code == 0 and "A4 at 100 dpi" in out, err
-    cfg.write_text("[track]\ndpi = 100\n[track.markers]\ndpi = 80\n")
-    code, out, err = invoke(
-        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "b.png")
-    )
-    assert code == 0 and "A4 at 80 dpi" in out, err
-    code, out, err = invoke(
-        "--config", str(cfg), "track", "markers", "--out", str(tmp_path / "c.png"), "--dpi", "75"
-    )
-    assert code == 0 and "A4 at 75 dpi" in out, err
+def test_import_refuses_an_unknown_or_broken_file(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("kp0 = 0.1\nspeed = 3\n")
+    code, _, err = config(url(tmp_path / "e"), "import", str(bad))
+    assert code == 2 and "unknown setting 'speed'" in err
+    bad.write_text("kp0 = [")
+    code, _, err = config(url(tmp_path / "e"), "import", str(bad))
+    assert code == 2 and "not a settings file" in err
 
 
-def test_a_key_of_another_command_is_fine(tmp_path: Path) -> None:
-    cfg = tmp_path / "c.toml"
-    cfg.write_text("tolerance = 0.02\n")  # goto's, at the top level: not info's, but no typo
-    code, _, err = invoke("--config", str(cfg), "info", SIM)
-    assert code == 0, err
-
-
-def test_missing_explicit_file(tmp_path: Path) -> None:
-    code, _, err = invoke("--config", str(tmp_path / "nope.toml"), "info", SIM)
-    assert code == 2 and "does not exist" in err and err.count("\n") == 1
-    code, _, err = invoke("info", SIM, env={"ECCBRIDGE_CONFIG": str(tmp_path / "nope.toml")})
-    assert code == 2 and "does not exist" in err
-
-
-def test_bad_environment_value_is_one_line() -> None:
-    code, _, err = invoke("info", SIM, env={"ECCBRIDGE_BAUD": "fast"})
-    assert code == 2 and err.count("\n") == 1 and "ECCBRIDGE_BAUD" in err
+def test_firmware_in_simavr_keeps_its_eeprom_and_shares_the_layout(tmp_path: Path) -> None:
+    elf = firmware_elf()
+    eeprom = tmp_path / "uno.eeprom"
+    firmware = f"&firmware={elf}"
+    code, out, _ = config(url(eeprom, firmware), "set", "counts_per_rev=1200", "name=uno")
+    assert code == 0, out
+    code, out, _ = config(url(eeprom, firmware), "get")
+    assert code == 0 and "stored" in out.splitlines()[0]
+    assert (values(out)["counts_per_rev"], values(out)["name"]) == ("1200", "uno")
+    # The virtual device reads the file the firmware wrote.
+    code, out, _ = config(url(eeprom), "get", "counts_per_rev")
+    assert (code, out) == (0, "1200\n")

@@ -12,6 +12,7 @@ SIM = "sim://?lockstep=1"
 RIG_COMMANDS = {
     "info": [],
     "stop": [],
+    "config": ["get"],
     "run": ["--profile", "w0=duty:-1@0.2s", "--no-progress"],
     "goto": ["--target", "0.001", "--tolerance", "0.05", "--timeout", "5", "--no-progress"],
 }

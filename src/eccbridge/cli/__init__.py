@@ -7,8 +7,8 @@ Each subcommand lives in its own module here and exposes a click command named `
 :data:`SUBCOMMANDS`.
 
 The group itself: ``-h``/``--help``, ``-V``/``--version``, ``-v``/``-q`` (they add to the
-command's), ``--config FILE`` (defaults, :mod:`eccbridge.cli.config`); a usage error here (an
-unknown command or option) is one ``eccbridge: error:`` line and exit 2, as everywhere. Shell
+command's), ``--config FILE`` (defaults, :mod:`eccbridge.cli.configfile`); a usage error here
+(an unknown command or option) is one ``eccbridge: error:`` line and exit 2, as everywhere. Shell
 completion is click's: ``eval "$(_ECCBRIDGE_COMPLETE=bash_source eccbridge)"`` (README).
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 import click
 
 from eccbridge import __version__
-from eccbridge.cli import config, logs
+from eccbridge.cli import configfile, logs
 from eccbridge.cli.common import (
     CONTEXT_SETTINGS,
     VERBOSITY_META,
@@ -38,6 +38,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "ports": ("ports", "List the serial ports of this machine."),
     "info": ("info", "Handshake with a rig and print what it reports."),
     "stop": ("stop", "Stop both wheels of a rig."),
+    "config": ("config", "Read or change the settings kept on a rig's board."),
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
     "goto": ("goto", "Drive the body to a target displacement and stop there."),
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
@@ -90,7 +91,7 @@ class LazyGroup(OneLineParsing, click.Group):
 )
 @click.option(
     "--config", "config_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
-    envvar=config.CONFIG_ENV, show_envvar=True, metavar="FILE.toml",
+    envvar=configfile.CONFIG_ENV, show_envvar=True, metavar="FILE.toml",
     help="Defaults for the options (default ~/.config/eccbridge/config.toml; the command line and "
     "the environment win over it).",
 )  # fmt: skip
@@ -108,7 +109,7 @@ def main(ctx: click.Context, config_path: Path | None, verbose: int, quiet: int)
         return
     group = ctx.command
     assert isinstance(group, LazyGroup)
-    source, data = config.load(config_path)
+    source, data = configfile.load(config_path)
     if source is None:
         return
-    ctx.default_map = {name: config.defaults_for(data, source, name, group.all_commands(ctx))}
+    ctx.default_map = {name: configfile.defaults_for(data, source, name, group.all_commands(ctx))}

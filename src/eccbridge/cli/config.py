@@ -1,159 +1,145 @@
-"""Defaults from a config file: ``~/.config/eccbridge/config.toml``.
+"""``eccbridge config PORT get|set|reset|export|import``: the settings kept on the board.
 
-Where a value comes from, first match wins: the command line, then the environment
-(``ECCBRIDGE_BAUD``, ...), then this file, then the built-in default. That order is click's own
-for an option with ``envvar=`` and a context ``default_map``; this module only builds the map.
-
-The file (path: ``--config FILE`` on the group, else ``ECCBRIDGE_CONFIG``, else
-``$XDG_CONFIG_HOME/eccbridge/config.toml``, else ``~/.config/eccbridge/config.toml``)::
-
-    baud = 1000000            # top level: for every command that has the option
-    connect-timeout = 10
-
-    [run]                     # a table: for one command, over the top level
-    rate = 500
-    no-progress = true
-
-    [track.video]             # a subcommand's table (``[track]``: for all of track's)
-    no-progress = true
-
-Keys are the options' long names without the dashes (``connect-timeout``; ``connect_timeout``
-works too), values TOML's types (a flag is ``true``/``false``, a repeatable option a list). A
-broken file is one :class:`UsageError` line naming the file and the key: a TOML syntax error, a
-table for no command, a key no command (or not that command) has, a value of the wrong type. An
-explicitly given path that does not exist is an error; the default path may be absent.
+The settings record of docs/protocol.md 3.2 (counts per revolution, polarities, speed-loop gains,
+watchdog, telemetry rate, a name), read and written through :class:`eccbridge.rig.Rig`. Every
+value is checked on the host before it reaches the device; ``set`` and ``import`` change only the
+settings they name, and the device stops both wheels while it takes them.
 """
 
 from __future__ import annotations
 
-import os
-import tomllib
-from collections.abc import Mapping
+import json
+import sys
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
 
 import click
 
+from eccbridge import protocol as p
+from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, resolve_port
 from eccbridge.errors import UsageError
+from eccbridge.rig import Rig
+from eccbridge.rig import settings as st
+from eccbridge.rig.samples import settings_status_text
 
-CONFIG_ENV = "ECCBRIDGE_CONFIG"
-"""Environment variable naming the config file (the group's ``--config`` wins over it)."""
+ACTIONS = ("get", "set", "reset", "export", "import")
 
+HELP = f"""Read or change the settings kept on the rig's board.
 
-def default_path() -> Path:
-    """``$XDG_CONFIG_HOME/eccbridge/config.toml``, else ``~/.config/eccbridge/config.toml``."""
-    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
-    return Path(base) / "eccbridge" / "config.toml"
+\b
+  eccbridge config PORT get [NAME] [--json]   print the settings (or one)
+  eccbridge config PORT set NAME=VALUE ...    change settings, keep the rest
+  eccbridge config PORT reset                 the firmware's defaults
+  eccbridge config PORT export FILE|-         write them as TOML
+  eccbridge config PORT import FILE           set those a TOML file names
 
-
-def load(path: Path | None) -> tuple[Path | None, dict[str, Any]]:
-    """The file's path and contents (``path`` None: the default path, if it exists)."""
-    explicit = path is not None
-    path = path if path is not None else default_path()
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        if explicit:
-            raise UsageError(f"config file {path} does not exist") from None
-        return None, {}
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"cannot read config file {path}: {exc}") from None
-    try:
-        return path, tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"config file {path}: {exc}") from None
+The settings: {", ".join(st.NAMES)}. Polarities take 0/1 or true/false, the name up to
+{p.NAME_BYTES} ASCII characters. PORT: {PORT_HELP}"""
 
 
-def _key(name: str) -> str:
-    return name.replace("_", "-")
-
-
-def option_keys(command: click.Command) -> dict[str, click.Option]:
-    """The config keys of ``command``: each option's long names without the dashes."""
-    keys: dict[str, click.Option] = {}
-    for param in command.params:
-        if isinstance(param, click.Option):
-            for opt in (*param.opts, *param.secondary_opts):
-                if opt.startswith("--"):
-                    keys[opt[2:]] = param
-    return keys
-
-
-CommandPath = tuple[str, ...]
-"""A command by its names from the group down: ``("run",)``, ``("track", "video")``."""
-
-
-def command_tree(commands: Mapping[str, click.Command]) -> dict[CommandPath, click.Command]:
-    """Every command and, under a command with subcommands (``track``), each of those."""
-    out: dict[CommandPath, click.Command] = {}
-    todo: list[tuple[CommandPath, click.Command]] = [((n,), c) for n, c in commands.items()]
-    while todo:
-        path, command = todo.pop()
-        out[path] = command
-        if isinstance(command, click.Group):
-            todo += [((*path, n), c) for n, c in command.commands.items()]
+def _pairs(args: tuple[str, ...]) -> dict[str, str]:
+    """``NAME=VALUE`` arguments, each name known."""
+    if not args:
+        raise UsageError("set needs NAME=VALUE arguments, e.g. kp0=0.12 name=rig-1")
+    out: dict[str, str] = {}
+    for arg in args:
+        name, sep, value = arg.partition("=")
+        if not sep or not name:
+            raise UsageError(f"set wants NAME=VALUE, not {arg!r}")
+        st.parse(name.strip(), value)  # every value checked before the port is opened
+        out[name.strip()] = value
     return out
 
 
-def defaults_for(
-    config: Mapping[str, Any], source: Path, name: str, commands: Mapping[str, click.Command]
-) -> dict[str, Any]:
-    """The ``default_map`` of command ``name`` (parameter name -> value; for a command with
-    subcommands also subcommand -> its map, as click nests them), the whole file checked.
-
-    ``commands`` are all the commands by name: a table must name one (``[track.video]`` a
-    subcommand) and hold its options; a key applies to every command at or below its table
-    that has the option (the top level: to every command), so a key meant for another command
-    is no error, but a typo is; a deeper table wins; every value must suit its option.
-    """
-    tree = command_tree(commands)
-    keys = {path: option_keys(command) for path, command in tree.items()}
-    found: dict[CommandPath, dict[str, tuple[int, Any]]] = {}
-
-    def walk(table: Mapping[str, Any], prefix: CommandPath) -> None:
-        where = f"[{'.'.join(prefix)}] " if prefix else ""
-        for raw, value in table.items():
-            if isinstance(value, dict):
-                if (*prefix, raw) not in tree:
-                    raise UsageError(f"config file {source}: [{'.'.join((*prefix, raw))}] is "
-                                     "not a command")  # fmt: skip
-                walk(value, (*prefix, raw))
-                continue
-            owners = [p for p in tree if p[: len(prefix)] == prefix and _key(raw) in keys[p]]
-            whose = f"eccbridge {' '.join(prefix)}" if prefix else "any command"
-            for path in owners or [prefix or (name,)]:
-                param = _checked(source, f"{where}{raw}", value, keys[path].get(_key(raw)),
-                                 tree[path], whose)  # fmt: skip
-                mine = found.setdefault(path, {})
-                if param not in mine or mine[param][0] <= len(prefix):
-                    mine[param] = (len(prefix), value)
-
-    walk(config, ())
-
-    def nested(path: CommandPath) -> dict[str, Any]:
-        out: dict[str, Any] = {param: value for param, (_, value) in found.get(path, {}).items()}
-        for sub in tree:
-            if len(sub) == len(path) + 1 and sub[: len(path)] == path and (m := nested(sub)):
-                out[sub[-1]] = m
-        return out
-
-    return nested((name,))
+def _show(rig: Rig, record: p.SetSettings, name: str | None, as_json: bool) -> None:
+    values = st.as_dict(record)
+    if name is not None and name not in values:
+        raise UsageError(f"unknown setting {name!r}; the settings are: {', '.join(st.NAMES)}")
+    assert rig.info is not None
+    status = settings_status_text(rig.info.reply.settings)
+    if as_json:
+        doc: dict[str, object] = {name: values[name]} if name else {
+            "port": rig.port_name, "status": status, "settings": values,
+        }  # fmt: skip
+        click.echo(json.dumps(doc))
+    elif name is not None:
+        click.echo(st.format_value(values[name]))
+    else:
+        click.echo(f"# {rig.port_name}: settings {status}")
+        for key, value in values.items():
+            click.echo(f"{key} = {st.format_value(value)}")
 
 
-def _checked(
-    source: Path,
-    where: str,
-    value: Any,
-    param: click.Option | None,
-    command: click.Command,
-    whose: str,
-) -> str:
-    """The parameter name of a config entry whose option exists and accepts ``value``."""
-    if param is None:
-        raise UsageError(f"config file {source}: {where}: not an option of {whose}")
-    try:
-        param.type_cast_value(click.Context(command), value)
-    except click.BadParameter as exc:
-        raise UsageError(f"config file {source}: {where}: {exc.message}") from None
-    assert param.name is not None
-    return param.name
+def _changed(rig: Rig, what: str, record: p.SetSettings) -> None:
+    click.echo(f"{rig.port_name}: {what}, stored on the device (both wheels were stopped)")
+    for key, value in st.as_dict(record).items():
+        click.echo(f"  {key} = {st.format_value(value)}")
+
+
+def _split(words: tuple[str, ...], port_option: str | None) -> tuple[str, str, tuple[str, ...]]:
+    """PORT (the argument or ``--port``, as every rig command takes it), ACTION, the rest."""
+    if words and words[0] in ACTIONS:  # config --port P get ... (or no port at all)
+        positional, rest = None, words
+    else:
+        positional, rest = (words[0] if words else None), words[1:]
+    source = click.get_current_context().get_parameter_source("port_option")
+    port = resolve_port(positional, port_option, source)
+    if not rest or rest[0] not in ACTIONS:
+        choices = ", ".join(repr(a) for a in ACTIONS)
+        given = f"{rest[0]!r} is not one of {choices}" if rest else f"missing, one of {choices}"
+        raise UsageError(f"Invalid value for 'ACTION': {given}")
+    return port, rest[0], rest[1:]
+
+
+@click.command(cls=OneLineCommand, help=HELP)
+@click.option("--port", "port_option", metavar="PORT", default=None,
+              help="The rig, instead of the PORT argument: device path or URL.")  # fmt: skip
+@click.argument("words", nargs=-1, metavar="[PORT] ACTION [NAME | NAME=VALUE... | FILE]")
+@click.option("--json", "as_json", is_flag=True, help="get: print JSON instead of lines.")
+@baud_option
+@connect_options
+@one_line_errors
+def command(
+    port_option: str | None,
+    words: tuple[str, ...],
+    as_json: bool,
+    baud: int,
+    connect_timeout_s: float,
+    reset_wait_s: float | None,
+) -> None:
+    """One action on the settings; the values of set and import are checked before connecting."""
+    port, action, args = _split(words, port_option)
+    changes: dict[str, st.Value] = {}
+    if action == "set":
+        changes.update(_pairs(args))
+    elif action == "import":
+        if len(args) != 1:
+            raise UsageError("import needs one FILE")
+        path = Path(args[0])
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {path}: {exc}") from None
+        changes.update(st.from_toml(text, str(path)))
+        for name, value in changes.items():
+            st.parse(name, value)
+    elif (action == "get" and len(args) > 1) or (action in ("reset",) and args):
+        raise UsageError(f"{action} takes {'at most one NAME' if action == 'get' else 'nothing'}")
+    elif action == "export" and len(args) != 1:
+        raise UsageError("export needs one FILE (or - for standard output)")
+    with open_rig(port, baud, connect_timeout_s, reset_wait_s, stop_on_open=False) as rig:
+        if action == "get":
+            _show(rig, rig.get_settings(), args[0] if args else None, as_json)
+        elif action in ("set", "import"):
+            _changed(rig, f"{len(changes)} setting(s) set", rig.update_settings(changes))
+        elif action == "reset":
+            _changed(rig, "default settings", rig.reset_settings())
+        else:
+            stamp = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
+            text = st.to_toml(rig.get_settings(), f"eccbridge settings of {port}, {stamp}")
+            if args[0] == "-":
+                sys.stdout.write(text)
+            else:
+                Path(args[0]).write_text(text, encoding="utf-8")
+                click.echo(f"{port}: settings written to {args[0]}")

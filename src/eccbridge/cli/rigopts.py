@@ -13,7 +13,7 @@ every command spells them the same way::
 
 The port: ``eccbridge info sim://`` and ``eccbridge info --port sim://`` are the same; both at
 once must agree; neither is a usage error (exit 2). The config file's ``port`` key is the
-``--port`` default (:mod:`eccbridge.cli.config`). :func:`resolve_port` is the one place that
+``--port`` default (:mod:`eccbridge.cli.configfile`). :func:`resolve_port` is the one place that
 decides, and the place for what the port discovery adds (``ECCBRIDGE_PORT`` as the option's
 ``envvar``, ``--port auto``).
 """
