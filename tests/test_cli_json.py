@@ -12,6 +12,7 @@ from click.testing import CliRunner
 
 from eccbridge.cli import main
 from eccbridge.cli.output import Report, plain
+from eccbridge.protocol import PROTOCOL_VERSION
 
 SIM = "sim://?lockstep=1"
 
@@ -32,7 +33,7 @@ def document(*args: str) -> dict[str, Any]:
 def test_info() -> None:
     doc = document("info", SIM)
     assert doc["command"] == "info" and doc["board"] == "virtual"
-    assert doc["protocol"] == 1 and doc["counts_per_rev"] == 1920
+    assert doc["protocol"] == PROTOCOL_VERSION and doc["counts_per_rev"] == 1920
     assert isinstance(doc["capabilities"], list) and "ground_truth" in doc["capabilities"]
 
 
