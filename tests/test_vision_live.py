@@ -3,6 +3,7 @@ simulated camera as its only position, the marker lost mid-run, ``run --pose``, 
 
 from __future__ import annotations
 
+import bisect
 import csv
 import json
 import re
@@ -21,6 +22,7 @@ pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this 
 from rerun_readback import entity_rows
 
 import sim_backend.camera.live as sim_live
+from eccbridge import protocol as p
 from eccbridge.cli import main
 from eccbridge.vision.udp import UdpPoseSource, parse_line
 
@@ -123,6 +125,7 @@ def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> 
     last = rows[-1]
     assert abs(float(last["pose_x_m"]) - float(last["x_m"])) < 0.003  # within a frame's motion
     assert float(last["x_m"]) > 0.02
+    check_sync_file(path, rows, out)
     rows_of = entity_rows(rrd)
     for e in (
         "/camera/image",
@@ -132,6 +135,27 @@ def test_run_with_a_camera_adds_pose_columns_and_a_recording(tmp_path: Path) -> 
         "/vision/latency",
     ):
         assert rows_of.get(e, 0) > 0, (e, sorted(rows_of))
+
+
+def check_sync_file(run: Path, rows: list[dict[str, str]], out: str) -> None:
+    """The run with a camera blinked the device's sync LED and wrote its edges beside the CSV,
+    on the CSV's own time axis: at every telemetry row the level the edges imply is the one the
+    row's SYNC_LED flag reports (two ways the device tells its output, checked against each
+    other)."""
+    m = re.search(r"sync output: (\d+) edges \(0 lost\) in (\S+)", out)
+    assert m and Path(m[2]) == run.with_suffix(".sync.csv"), out
+    with Path(m[2]).open() as fh:
+        edges = [(float(r["t_s"]), r["lit"] == "1") for r in csv.DictReader(fh)]
+    assert len(edges) == int(m[1]) + 1 and int(m[1]) >= 10  # 2 s of 50..177 ms intervals
+    times = [t for t, _ in edges]
+    checked = 0
+    for r in rows:
+        t = float(r["t_s"])
+        if times[1] <= t < times[-1]:
+            level = edges[bisect.bisect_right(times, t) - 1][1]
+            assert bool(int(r["flags"]) & p.TelemetryFlag.SYNC_LED) == level, t
+            checked += 1
+    assert checked > 100
 
 
 def test_udp_lines_are_parsed_strictly() -> None:

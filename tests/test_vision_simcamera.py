@@ -13,7 +13,7 @@ cv2 = pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so
 from eccbridge.errors import UsageError  # noqa: E402
 from eccbridge.rig import Rig  # noqa: E402
 from eccbridge.vision.layout import MarkerLayout  # noqa: E402
-from sim_backend.camera.led import LedRecorder, LedSchedule, random_schedule  # noqa: E402
+from sim_backend.camera.led import LedRecorder, LedSchedule  # noqa: E402
 from sim_backend.camera.live import CameraTap, LiveCamera, attach  # noqa: E402
 from sim_backend.camera.optics import CameraSpec  # noqa: E402
 from sim_backend.camera.options import spec_from_assignments, spec_from_query  # noqa: E402
@@ -75,9 +75,6 @@ def test_led_on_fraction_integrates_the_pattern() -> None:
     for k in range(40):
         rec.record(k * 0.1, 10 <= k < 20)
     assert rec.toggles_s == [1.0, 2.0] and not rec.initially_on
-    sched = random_schedule(10.0, seed=3)
-    gaps = np.diff(sched.toggles_s)
-    assert gaps.min() >= 0.049 and gaps.max() <= 0.251 and len(set(np.round(gaps, 3))) > 10
 
 
 def test_scene_and_tracker_layout_agree() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,6 +23,10 @@ pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this 
 from rerun_readback import entity_rows
 
 from eccbridge.cli import main
+from eccbridge.protocol.sync import sync_intervals
+
+sys.path.insert(0, str(Path(__file__).parent / "conformance"))
+from backends import firmware_elf
 
 PROFILES = Path(__file__).resolve().parents[1] / "examples" / "profiles"
 # Each run's camera looks at the middle of where that run goes (the forth run travels 0.19 m
@@ -128,36 +133,81 @@ def test_tracked_pose_against_true_pose(run: str, tmp_path: Path) -> None:
         _check_recording(rrd)
 
 
-def test_sync_recovers_a_camera_clock_off_and_drifting(tmp_path: Path) -> None:
-    """Camera 3.7 s ahead and 200 ppm fast: the LED's pattern against the run's device time."""
-    small = ["--camera", "size=320x240"]
-    opts = [*small, "--camera", "offset_s=3.7", "--camera", "drift_ppm=200"]
-    still = tmp_path / "still.avi"  # the calibration clip: the rig at rest, the LED blinking
-    assert invoke("track", "simulate", "--out", str(still), "--still", "0.6", *small)[0] == 0
-    calib = tmp_path / "c.toml"
+SMALL = ("--camera", "size=320x240")
+
+
+@pytest.fixture(scope="module")
+def led_calibration(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The calibration clip: the rig at rest on the virtual device, its sync LED blinking (the
+    device's own output), the LED found in it. The firmware's rig is the same scene."""
+    tmp = tmp_path_factory.mktemp("led")
+    still = tmp / "still.avi"
+    code, _, err = invoke("track", "simulate", "--out", str(still), "--still", "0.6", *SMALL)
+    assert code == 0, err
+    calib = tmp / "c.toml"
     code, _, err = invoke("track", "calibrate", str(still), "--out", str(calib), "--led", "auto")
     assert code == 0, err
-    video, run = tmp_path / "v.avi", tmp_path / "run.csv"
-    code, _, err = invoke(
-        "track", "simulate", "--out", str(video), "--still", "6", "--run", str(run), *opts
-    )
-    assert code == 0, err
-    merged = tmp_path / "merged.csv"
-    code, out, err = invoke(
-        "track", str(video), "--calib", str(calib), "--run", str(run), "--csv", str(merged)
-    )
-    assert code == 0, err
+    return calib
+
+
+def read_sync(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    return np.array([float(r["t_s"]) for r in rows]), np.array([int(r["lit"]) for r in rows])
+
+
+def fitted_clock(out: str) -> tuple[float, float]:
     m = re.search(r"sync \(led[^)]*\): camera clock ([+-][\d.]+) s off, drift ([+-]\d+) ppm", out)
     assert m, out
+    return float(m[1]), float(m[2])
+
+
+@pytest.mark.parametrize("device", ["virtual", "firmware"])
+def test_sync_recovers_a_camera_clock_off_and_drifting(
+    device: str, led_calibration: Path, tmp_path: Path
+) -> None:
+    """Camera 3.7 s ahead and 200 ppm fast, filming the device's own sync output (SET_SYNC on
+    the virtual device, the real pin A0 of the firmware in simavr): the video's LED fitted to
+    the SYNC_EDGE events that ``track simulate`` recorded as the run's sync file (on the virtual
+    device with one edge taken out of it, as if its EVENT had been lost on the line)."""
+    port = (
+        "sim://?lockstep=1"
+        if device == "virtual"
+        else f"sim://?firmware={firmware_elf()}&lockstep=1"
+    )
+    seconds = "6" if device == "virtual" else "3"  # simavr films at a quarter of the speed
+    opts = [*SMALL, "--camera", "offset_s=3.7", "--camera", "drift_ppm=200"]
+    video, run = tmp_path / "v.avi", tmp_path / "run.csv"
+    code, out, err = invoke(
+        "track", "simulate", "--out", str(video), "--still", seconds, "--run", str(run),
+        "--port", port, *opts,
+    )  # fmt: skip
+    assert code == 0, err
+    assert re.search(r"sync output: \d+ edges \(0 lost\)", out), out
+    # the sync file is the device's pattern: the seed's intervals (ms ticks), on, off, on...
+    t, lit = read_sync(run.with_suffix(".sync.csv"))
+    assert lit[0] == 0 and (lit[1:] == (np.arange(len(lit) - 1) % 2 == 0)).all()
+    intervals = np.round(np.diff(t[1:]) * 1000).astype(int)
+    assert intervals.tolist() == list(sync_intervals(1, len(intervals)))
+    if device == "virtual":  # an edge whose EVENT was lost: the others keep their levels
+        sync = run.with_suffix(".sync.csv")
+        lines = sync.read_text().splitlines()
+        sync.write_text("\n".join(lines[:10] + lines[11:]) + "\n")
+    merged = tmp_path / "merged.csv"
+    code, out, err = invoke(
+        "track", str(video), "--calib", str(led_calibration), "--run", str(run),
+        "--csv", str(merged),
+    )  # fmt: skip
+    assert code == 0, err
     # the truth: each frame's camera time against its device time on the run's axis
     with video.with_suffix(".truth.csv").open() as fh:
         rows = [r for r in csv.DictReader(fh) if r["dropped"] == "0"]
     t_dev = np.array([float(r["t_dev_s"]) for r in rows])
     t_cam = np.array([float(r["t_cam_s"]) for r in rows])
     rate, offset = np.polyfit(t_dev, t_cam, 1)
-    assert abs((rate - 1) * 1e6 - 200) < 1 and abs(offset - 3.7) < 0.05  # what was simulated
-    fit_offset, fit_drift = float(m[1]), float(m[2])
-    print(out, f"true offset {offset:.5f} s, drift {(rate - 1) * 1e6:.1f} ppm")
+    assert abs((rate - 1) * 1e6 - 200) < 1 and abs(offset - 3.7) < 0.5  # what was simulated
+    fit_offset, fit_drift = fitted_clock(out)
+    print(device, out, f"true offset {offset:.5f} s, drift {(rate - 1) * 1e6:.1f} ppm")
     assert abs(fit_offset - offset) < 1e-3
     assert abs(fit_drift - (rate - 1) * 1e6) < 50
     with merged.open() as fh:

@@ -2,17 +2,14 @@
 
 The LED's state is a list of switching times (device seconds) and the state before the first.
 The camera integrates it over each exposure (:meth:`LedSchedule.on_fraction`), so an LED that
-switches while the shutter is open shows half lit, as on a real sensor. A schedule comes from the
-device's own pattern (recorded tick by tick from its pin with :class:`LedRecorder`) or, for a
-device without one, from :func:`random_schedule`: switching after random intervals, so that no
-shift of the pattern looks like another.
+switches while the shutter is open shows half lit, as on a real sensor. The LED is the device's
+own sync output (docs/protocol.md 3.1), recorded tick by tick from its pin with
+:class:`LedRecorder`; a fixed :class:`LedSchedule` serves tests.
 """
 
 from __future__ import annotations
 
 import bisect
-import math
-import random
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -77,24 +74,3 @@ class LedRecorder:
     def on_fraction(self, t0_s: float, t1_s: float) -> float:
         """How much of ``[t0_s, t1_s]`` the LED was lit, as far as recorded."""
         return _on_fraction(self.toggles_s, self.initially_on, t0_s, t1_s)
-
-
-def random_schedule(
-    duration_s: float,
-    *,
-    seed: int = 1,
-    start_s: float = 0.25,
-    min_s: float = 0.05,
-    max_s: float = 0.25,
-) -> LedSchedule:
-    """Switching times from ``start_s`` to ``duration_s`` after random intervals in
-    ``[min_s, max_s]``, rounded to the millisecond (a device switches on its 1 ms ticks)."""
-    if not (0.0 < min_s <= max_s) or not math.isfinite(duration_s):
-        raise ValueError("need 0 < min_s <= max_s and a finite duration")
-    rng = random.Random(seed)
-    out: list[float] = []
-    t = start_s
-    while t < duration_s:
-        out.append(round(t, 3))
-        t += rng.uniform(min_s, max_s)
-    return LedSchedule(tuple(out))

@@ -136,7 +136,9 @@ def command(
                     "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
                     f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
             recording = start_recording(rig, save_path, viewer, meta)
-            with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=recording) as pose:
+            with open_pose(
+                rig, pose_text, calib_path, pose_lost_s, recording=recording, sync_csv=csv_path
+            ) as pose:
                 result = goto(
                     rig,
                     target_m,

@@ -67,6 +67,8 @@ class OpenedPose:
     latest: Callable[[], Pose | None] = lambda: None
     attach: Callable[[RerunLogger], None] | None = None
     state: StalePose | None = None
+    sync_line: Callable[[], str] = lambda: ""
+    """The device's sync output: its edges so far and their file."""
 
     def record_to(self, recording: RerunLogger | None) -> None:
         """Send the camera's frames to ``recording`` too (nothing for other sources)."""
@@ -118,8 +120,7 @@ class OpenedPose:
 
     def summary_lines(self) -> list[str]:
         """The source's own summary (frames, latency...) as lines; none for the ground truth."""
-        text = self.summary()
-        return [text] if text else []
+        return [text for text in (self.summary(), self.sync_line()) if text]
 
     def __post_init__(self) -> None:
         def watchdog(sample: Sample) -> None:
@@ -155,8 +156,15 @@ def open_pose(
     lost_s: float,
     *,
     recording: RerunLogger | None = None,
+    sync_csv: Path | None = None,
 ) -> Iterator[OpenedPose]:
-    """The pose source ``--pose`` names, started; closed (and summarised in the log) on exit."""
+    """The pose source ``--pose`` names, started; closed (and summarised in the log) on exit.
+
+    With a camera, a device with the sync output (docs/protocol.md 3.1) blinks its LED in the
+    camera's view meanwhile, and its edges go to the sync file beside ``sync_csv`` (the run's
+    CSV: ``RUN.sync.csv``), which ``eccbridge track VIDEO --run RUN.csv`` fits a video of the
+    run against.
+    """
     spec = parse_pose(pose_text)
     if spec.kind == "truth":
         if calib_path is not None:
@@ -174,8 +182,24 @@ def open_pose(
         finally:
             udp.close()
         return
-    with _camera(rig, spec, calib_path, lost_s, recording) as opened:
+    with _camera(rig, spec, calib_path, lost_s, recording) as opened, _sync(rig, sync_csv) as line:
+        opened.sync_line = line
         yield opened
+
+
+@contextlib.contextmanager
+def _sync(rig: Rig, csv_path: Path | None) -> Iterator[Callable[[], str]]:
+    """The device's sync output on, its edges written to ``csv_path``'s sync file on the way
+    out (also when the run fails); yields the summary line (empty without a sync output)."""
+    from eccbridge.vision.device_sync import device_sync, sync_path_for
+
+    path = None if csv_path is None else sync_path_for(csv_path)
+    with device_sync(rig) as log:
+        try:
+            yield (lambda: "") if log is None else (lambda: log.summary(path))
+        finally:
+            if log is not None and path is not None:
+                log.write(path)
 
 
 @contextlib.contextmanager

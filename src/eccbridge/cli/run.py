@@ -160,7 +160,7 @@ def command(
     ended: EccbridgeError | None = None
     with (
         open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig,
-        open_pose(rig, pose_text, calib_path, pose_lost_s) as pose,
+        open_pose(rig, pose_text, calib_path, pose_lost_s, sync_csv=csv_path) as pose,
     ):
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)

@@ -87,7 +87,8 @@ def _progress(total: int | None, label: str, no_progress: bool) -> Any:
 
 
 def _sync_file(path: Path) -> Any:
-    """An LED pattern from a sync CSV (``t_s,lit``: the state from each time on)."""
+    """An LED pattern from a sync CSV (``t_s,lit``: the state from each time on; the first row
+    the state before the first edge; eccbridge.vision.device_sync writes it)."""
     from eccbridge.vision.offline import numeric, read_csv_columns
     from eccbridge.vision.sync import LedPattern
 
@@ -95,7 +96,9 @@ def _sync_file(path: Path) -> Any:
     t, lit = numeric(cols, "t_s", path), numeric(cols, "lit", path)
     if len(t) < 2:
         raise UsageError(f"sync file {path} has fewer than two rows")
-    return LedPattern(tuple(float(v) for v in t[1:]), bool(lit[0]))
+    if not (np.isfinite(t).all() and (np.diff(t) > 0).all() and np.isin(lit, (0, 1)).all()):
+        raise UsageError(f"sync file {path}: times must increase and lit be 0 or 1")
+    return LedPattern(tuple(float(v) for v in t[1:]), bool(lit[0]), tuple(bool(v) for v in lit[1:]))
 
 
 def _fit_clock(
@@ -247,8 +250,10 @@ def video_command(
         run_header, run_cols = read_csv_columns(run_path, "run")
         if "t_s" not in run_cols or "enc0" not in run_cols:
             raise UsageError(f"{run_path} is not a CSV of eccbridge run (no t_s, enc0)")
-        if sync_path is None and run_path.with_suffix(".sync.csv").is_file():
-            sync_path = run_path.with_suffix(".sync.csv")
+        from eccbridge.vision.device_sync import sync_path_for
+
+        if sync_path is None and sync_path_for(run_path).is_file():
+            sync_path = sync_path_for(run_path)
     truth = _truth_rows(truth_path) if truth_path is not None else None
     video = VideoFile(video_path)
     try:
@@ -695,17 +700,17 @@ def _film_rig(
     from eccbridge import protocol as p
     from eccbridge.recording import CsvWriter
     from eccbridge.rig import Rig, Sample
-    from sim_backend.camera.led import random_schedule
+    from eccbridge.vision.device_sync import device_sync, sync_path_for
     from sim_backend.camera.live import attach
     from sim_backend.camera.video import VideoRecorder
 
     if not port.startswith("sim://"):
         raise UsageError(f"--port must be an in-process sim:// URL, got {port!r}")
     profile = profiles.load(profile_spec) if profile_spec is not None else None
-    schedule = random_schedule(3600.0, seed=spec.seed + 1)
     first: list[Sample] = []
+    sync_lines: list[str] = []
     with Rig.open(port) as rig:
-        camera = attach(rig.port, spec, led=schedule, start_index=0)
+        camera = attach(rig.port, spec, start_index=0)  # the LED: the device's own sync pin
         recorder = VideoRecorder(camera, out_path)
         csv = None
         try:
@@ -721,12 +726,18 @@ def _film_rig(
             rig.add_listener(keep_first)
             rig.reset_encoders()
             rig.set_telemetry(100, ground_truth=truth)
-            if profile is not None:
-                profiles.run_profile(rig, profile)
-                rig.stop()
-                rig.sleep(tail_s)
-            else:
-                rig.sleep(still_s or 0.0)
+            with device_sync(rig, seed=1 + spec.seed % 0xFFFF) as sync:
+                if profile is not None:
+                    profiles.run_profile(rig, profile)
+                    rig.stop()
+                    rig.sleep(tail_s)
+                else:
+                    rig.sleep(still_s or 0.0)
+            if sync is None:
+                sync_lines.append("sync output: none (the device has no SYNC_OUTPUT); LED dark")
+            elif run_path is not None:
+                sync.write(sync_path_for(run_path))
+                sync_lines.append(sync.summary(sync_path_for(run_path)))
         finally:
             if csv is not None:
                 rig.remove_listener(csv)
@@ -735,27 +746,12 @@ def _film_rig(
     shift = -first[0].telemetry.t_us / 1e6 if first else 0.0  # device time -> the run's t_s
     truth_out = truth_path or out_path.with_suffix(".truth.csv")
     recorder.write_truth(truth_out, shift)
-    if run_path is not None:
-        end = max((r.t_dev_s for r in recorder.rows if math.isfinite(r.t_dev_s)), default=0.0)
-        _write_sync(run_path.with_suffix(".sync.csv"), schedule, shift, end + 1.0)
     click.echo(
         f"video: {out_path} ({spec.width_px}x{spec.height_px}, {spec.fps:g} fps, "
         f"{len(recorder.rows)} frames, {camera.dropped} dropped)"
     )
     click.echo(f"truth: {truth_out}")
     if run_path is not None:
-        click.echo(f"run: {run_path}, sync pattern {run_path.with_suffix('.sync.csv')}")
-
-
-def _write_sync(path: Path, schedule: Any, shift_s: float, until_s: float) -> None:
-    """The LED's pattern on the run's time axis up to device time ``until_s``: ``t_s,lit``,
-    the state from each time on."""
-    lines = ["t_s,lit", f"{shift_s:.6f},{int(schedule.initially_on)}"]
-    on = schedule.initially_on
-    for t in (t for t in schedule.toggles_s if t <= until_s):
-        on = not on
-        lines.append(f"{t + shift_s:.6f},{int(on)}")
-    try:
-        path.write_text("\n".join(lines) + "\n", encoding="ascii")
-    except OSError as exc:
-        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
+        click.echo(f"run: {run_path}")
+    for line in sync_lines:
+        click.echo(line)

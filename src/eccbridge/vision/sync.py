@@ -50,13 +50,24 @@ MIN_PARTIAL = 6
 @dataclass(frozen=True, slots=True)
 class LedPattern:
     """When the device switched its sync LED: switching times (device seconds) and the state
-    before the first. ``eccbridge track`` reads it from the run or a sync file."""
+    before the first. ``eccbridge track`` reads it from the run's sync file.
+
+    ``levels`` (one per switch, the state after it) are the device's own when given: a switch
+    whose report was lost then leaves the others' directions right. Without them the LED
+    alternates from ``initially_on``."""
 
     toggles_s: tuple[float, ...]
     initially_on: bool = False
+    levels: tuple[bool, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.levels and len(self.levels) != len(self.toggles_s):
+            raise ValueError("one level per switch")
 
     def lit_after(self, i: int) -> bool:
         """Whether switch ``i`` turns the LED on."""
+        if self.levels:
+            return self.levels[i]
         return self.initially_on ^ (i % 2 == 0)
 
 
