@@ -16,13 +16,15 @@ each ratio is the clip's duration over the CPU time it took (``time.process_time
 held to one thread: "4x real time on one core" means a live camera costs under a quarter of a
 core), best and median of ``--repeat`` runs. The **latency** is measured live: the simulated
 camera on a real-time ``sim://`` rig, its frames tracked by the control loop's pose source; the
-time from a frame being handed over to its pose being published, median and 95th percentile.
+time from a frame being handed over to its pose being published, median and 95th percentile,
+with the machine's load average while it was measured (latency depends on it, ratios less).
 ``--check`` exits 1 when a goal is missed: tracking >= 4x, rendering >= 2x, latency < 10 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -88,8 +90,9 @@ def ratio(seconds: float, work: Any) -> float:
 
 def measure_latency(
     seconds: float, spec: CameraSpec, calib: cal.Calibration, port: str
-) -> list[float]:
-    """Frame-to-pose latencies (s) of the live pose source on the simulated rig at ``port``."""
+) -> tuple[list[float], list[float]]:
+    """Frame-to-pose latencies (s) of the live pose source on the simulated rig at ``port``, and
+    the tracking thread's CPU time of each frame (s)."""
     with Rig.open(port) as rig:
         camera = sim_live.attach(rig.port, spec)
         source = CameraPoseSource(camera, calib, clock=rig.clock, name="camera:sim").start()
@@ -101,7 +104,7 @@ def measure_latency(
                 rig.sleep(0.1)
         finally:
             source.close()
-    return source.latencies_s
+    return source.latencies_s, source.cpu_s
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -146,10 +149,12 @@ def main(argv: list[str] | None = None) -> int:
             results["rendering"].append(ratio(duration, render))
             results["tracking"].append(ratio(duration, track))
             results["tracking + decoding"].append(ratio(duration, track_file))
+    load_before = os.getloadavg()[0]
     live = {
         "latency, real time": measure_latency(args.seconds, spec, calib, "sim://"),
         "latency, lockstep": measure_latency(args.seconds, spec, calib, "sim://?lockstep=1"),
     }
+    load = (load_before, os.getloadavg()[0])
     print(
         f"camera: {spec.width_px}x{spec.height_px} at {spec.fps:g} fps, noise {spec.noise:g}, "
         f"exposure {spec.exposure_s * 1e3:g} ms; clip {len(frames)} frames of the forth run "
@@ -163,20 +168,28 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<24} {best:>9.1f}x {median:>9.1f}x {shown:>8}")
         if goal is not None and median < goal:
             failed.append(name)
-    print(f"{'frame to pose':<24} {'median':>10} {'95%':>10}")
-    for name, lat in live.items():
+    print(f"{'frame to pose':<24} {'median':>10} {'95%':>10} {'goal':>8} {'CPU median':>11}")
+    for name, (lat, cpu) in live.items():
         if not lat:
             print(f"{name:<24} no frame was tracked")
             failed.append(name)
             continue
         med = 1e3 * statistics.median(lat)
         p95 = 1e3 * sorted(lat)[int(0.95 * (len(lat) - 1))]
-        print(f"{name:<24} {med:>8.2f}ms {p95:>8.2f}ms {'< 10 ms':>8} ({len(lat)} frames)")
+        print(
+            f"{name:<24} {med:>8.2f}ms {p95:>8.2f}ms {'< 10 ms':>8} "
+            f"{1e3 * statistics.median(cpu):>9.2f}ms ({len(lat)} frames)"
+        )
         if med >= LATENCY_GOAL_MS:
             failed.append(name)
     print(
         "(real time: the simulated device runs in this process too and shares its interpreter;"
-        " lockstep: it waits while a frame is tracked, the pipeline's own latency)"
+        " lockstep: it waits while a frame is tracked, the pipeline's own latency; CPU: the"
+        " tracking thread's CPU time per frame, its latency on an idle core)"
+    )
+    print(
+        f"machine load during the latency runs: 1-minute load average {load[0]:.1f} before, "
+        f"{load[1]:.1f} after, on {os.cpu_count()} cores"
     )
     if failed and args.check:
         print("missed: " + ", ".join(failed))

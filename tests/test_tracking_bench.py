@@ -30,5 +30,8 @@ def test_benchmark_runs_and_prints_its_table(capsys: pytest.CaptureFixture[str])
         m = re.search(rf"^{name} +([\d.]+)x +([\d.]+)x", out, re.MULTILINE)
         assert m and float(m[2]) > 0.5, out  # faster than half real time even on a busy machine
     for name in ("latency, real time", "latency, lockstep"):
-        m = re.search(rf"^{name} +([\d.]+)ms", out, re.MULTILINE)
+        m = re.search(rf"^{name} +([\d.]+)ms +[\d.]+ms +< 10 ms +([\d.]+)ms", out, re.MULTILINE)
         assert m and 0 < float(m[1]) < 1000, out
+        # the thread's CPU time per frame is part of its latency, never more (clock resolution)
+        assert 0 < float(m[2]) <= float(m[1]) + 0.05, out
+    assert re.search(r"load average [\d.]+ before, [\d.]+ after, on \d+ cores", out), out

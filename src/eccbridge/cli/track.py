@@ -7,7 +7,8 @@
   marker, a ChArUco clip, or the paper's plain scale; the sync LED's place by hand or found.
 * ``eccbridge track markers --out sheet.pdf``: the marker sheet the defaults expect.
 * ``eccbridge track simulate --out VIDEO.avi``: film the simulated rig (a profile, the rig at
-  rest, or a calibration board), with its truth, run and sync files beside the video.
+  rest, or a calibration board), with its truth, run and sync files beside the video (the
+  device's own sync output, switched on for the film, its edges recorded).
 
 Every failure is one line and an exit code (README): a broken or unreadable video or
 calibration 2 (the frames before a break are still tracked and written), no marker in any frame 9.
@@ -636,7 +637,9 @@ def markers_command(out_path: Path, dpi: int) -> None:
 )
 @path_option("--truth", "truth_path", "Write each frame's true pose (default VIDEO.truth.csv).")
 @path_option(
-    "--run", "run_path", "Write the run's telemetry CSV (and its sync LED pattern, RUN.sync.csv)."
+    "--run",
+    "run_path",
+    "Write the run's telemetry CSV (and the device's sync LED edges, RUN.sync.csv).",
 )
 @click.option(
     "--tail",

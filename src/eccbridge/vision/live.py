@@ -125,6 +125,9 @@ class CameraPoseSource:
         self.recorder = recorder
         self.device_time = device_time
         self.latencies_s: list[float] = []
+        self.cpu_s: list[float] = []
+        """The tracking thread's CPU time of each frame: its latency on an idle core (the rest of
+        a latency is waiting for a core, on a loaded machine)."""
         self.frames_seen = 0
         self.frames_found = 0
         self.first: Pose | None = None
@@ -186,7 +189,7 @@ class CameraPoseSource:
 
     def _track(self, image: object, index: int, t_cam_s: float) -> None:
         assert self._tracker is not None
-        got = time.perf_counter()
+        got, cpu = time.perf_counter(), time.thread_time()
         arrived = self.state.clock()
         obs = self._tracker.track(np.asarray(image), index, t_cam_s)
         self.frames_seen += 1
@@ -198,6 +201,7 @@ class CameraPoseSource:
             self.state.publish(pose)
         latency = time.perf_counter() - got
         self.latencies_s.append(latency)
+        self.cpu_s.append(time.thread_time() - cpu)
         if self.recorder is not None:
             self._record(arrived, obs, image, latency)
 
