@@ -162,7 +162,9 @@ def command(
                     f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
             recorders = start_recording(rig, recording, meta)
             logger = recorders.rerun if recorders is not None else None
-            with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=logger) as pose:
+            with open_pose(
+                rig, pose_text, calib_path, pose_lost_s, recording=logger, sync_csv=csv_path
+            ) as pose:
                 result = goto(
                     rig,
                     target_m,
@@ -179,6 +181,5 @@ def command(
             if csv is not None:
                 csv.close()
     report = summary(result, csv, pose.label)
-    for line in pose.summary_lines():  # one at most: the source's frames, latency...
-        report.add("pose_summary", line, line)
+    report.add_lines("pose_summary", pose.summary_lines())
     report.emit()

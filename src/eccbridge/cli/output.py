@@ -87,6 +87,13 @@ class Report:
         if line is not None:
             self.lines.append(line)
 
+    def add_lines(self, key: str, lines: Sequence[str]) -> None:
+        """Lines that are facts as they stand (a source's own summary): the list under ``key``
+        for ``--json`` (left out when empty), the lines for people."""
+        if lines:
+            self.data[key] = list(lines)
+            self.lines += lines
+
     def note(self, line: str) -> None:
         """A line for people only (what the JSON already holds in another form)."""
         self.lines.append(line)

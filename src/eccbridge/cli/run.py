@@ -178,7 +178,7 @@ def command(
     ended: EccbridgeError | None = None
     with (
         open_rig(port, baud, connect_timeout_s, reset_wait_s, reconnect=reconnect) as rig,
-        open_pose(rig, pose_text, calib_path, pose_lost_s) as pose,
+        open_pose(rig, pose_text, calib_path, pose_lost_s, sync_csv=csv_path) as pose,
     ):
         assert rig.info is not None
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
@@ -224,8 +224,7 @@ def command(
             if summary.csv is not None:
                 summary.csv.close()
         report = summary.report(rig, profile, ended)
-        for line in pose.summary_lines():  # one at most: the source's frames, latency...
-            report.add("pose_summary", line, line)
+        report.add_lines("pose_summary", pose.summary_lines())
         if recording.save is not None:
             save = recording.save
             report.add("recording", save, f"recording: {save} (open it with: rerun {save})")
