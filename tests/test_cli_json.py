@@ -83,3 +83,16 @@ def test_plain_values() -> None:
     assert report.data == {"command": "x", "v": 1.5} and report.lines == ["v: 1.5", "a note"]
     with pytest.raises(TypeError):
         plain(object())
+
+
+def test_run_with_a_camera_lists_the_pose_sources_summary(tmp_path: Path) -> None:
+    """A camera pose source's own lines (frames, latency; the device's sync output) are a list
+    in the document, as they are lines in the summary."""
+    pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
+    doc = document(
+        "run", SIM, "--profile", "w0=duty:-1@1s", "--pose", "camera:sim?size=320x240",
+        "--csv", str(tmp_path / "r.csv"), "--no-progress",
+    )  # fmt: skip
+    summary = doc["pose_summary"]
+    assert isinstance(summary, list) and len(summary) == 2, summary
+    assert summary[0].startswith("camera:sim: ") and summary[1].startswith("sync output: ")
