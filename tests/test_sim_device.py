@@ -22,6 +22,7 @@ from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.body import LineModel, PlanarModel
 from sim_backend.device.core import VirtualDevice
+from sim_backend.device.native_device import NativeDevice
 from sim_backend.model.encoder import Encoder
 from sim_backend.transports.protocol_sim import Serial as SimSerial
 from sim_backend.transports.protocol_sim import SimUrlError
@@ -201,7 +202,7 @@ def test_estop_cuts_the_motor_in_the_interrupt_even_with_a_stalled_loop() -> Non
     dev.feed(b"\x55" * 70 + b"\0")  # fills the ring: the ESTOP's bytes are lost to the parser
     dev.feed(p.encode(p.Estop(), 2))
     assert dev.motor_duty == (0.0, 0.0)  # at the delimiter, before any tick or parse
-    assert dev.fw.estop.latched
+    assert dev.estop_latched
     assert dev.rx_overflows > 0
 
 
@@ -227,10 +228,13 @@ def test_url_parameters_reach_the_model() -> None:
     try:
         assert isinstance(port, SimSerial)
         dev = port.link.device
-        assert isinstance(dev, VirtualDevice) and isinstance(dev.model, LineModel)
+        assert isinstance(dev, VirtualDevice | NativeDevice) and isinstance(dev.model, LineModel)
         assert (dev.model.params.mu, dev.model.params.m_kg) == (0.45, 1.5)
         assert dev.model.axle.w1_a_m == 0.03
-        assert dev.fw.max_telemetry_hz == 714
+        port.timeout = 0.05
+        port.write(p.encode(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH), 1))
+        replies = [f.msg for f in p.StreamDecoder().feed(port.read(200))]
+        assert [m.max_telemetry_hz for m in replies if isinstance(m, p.HelloReply)] == [714]
     finally:
         port.close()
 

@@ -92,7 +92,8 @@ def record_true_output(link: SimLink, monkeypatch: pytest.MonkeyPatch) -> bytear
 
 
 def record_device_frames(link: SimLink, monkeypatch: pytest.MonkeyPatch) -> list[p.Frame]:
-    """Every frame the device's firmware logic accepted."""
+    """Every frame the device's firmware logic accepted (the Python port's: see
+    :func:`python_port`)."""
     accepted: list[p.Frame] = []
     dev = link.device
     assert isinstance(dev, VirtualDevice)
@@ -106,6 +107,12 @@ def record_device_frames(link: SimLink, monkeypatch: pytest.MonkeyPatch) -> list
     return accepted
 
 
+def python_port(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Devices opened from now on run the Python port, whose calls a test can spy on (the
+    native device gives the same bytes: tests/test_sim_device_native.py)."""
+    monkeypatch.setenv("ECCBRIDGE_DEVICE_NATIVE", "0")
+
+
 def frames_as_sent(stream: bytes | bytearray) -> set[bytes]:
     return {seg + b"\0" for seg in bytes(stream).split(b"\0") if seg}
 
@@ -115,6 +122,7 @@ def reencode(frame: p.Frame) -> bytes:
 
 
 def test_corruption_both_ways_never_yields_a_corrupt_frame(monkeypatch: pytest.MonkeyPatch) -> None:
+    python_port(monkeypatch)
     port = serial.serial_for_url("sim://?lockstep=1&baud=1000000&corrupt_rate=0.002&seed=7")
     try:
         host = Host(port)
@@ -150,6 +158,7 @@ def test_corruption_both_ways_never_yields_a_corrupt_frame(monkeypatch: pytest.M
 
 
 def test_commands_get_through_a_lossy_line_exactly_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    python_port(monkeypatch)
     url = "sim://?lockstep=1&baud=115200&drop_rate=0.01&corrupt_rate=0.005&seed=11"
     port = serial.serial_for_url(url)
     try:
@@ -227,6 +236,7 @@ def test_wire_paces_bytes_exactly() -> None:
 
 
 def test_receive_ring_overflows_as_on_the_avr(monkeypatch: pytest.MonkeyPatch) -> None:
+    python_port(monkeypatch)
     port = serial.serial_for_url("sim://?lockstep=1&baud=1000000&rx_drain_ms=20")
     try:
         host = Host(port)

@@ -8,6 +8,7 @@ test makes happen rather than something it hopes for.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import pytest
 import serial
@@ -18,6 +19,7 @@ from eccbridge.errors import UsageError
 from eccbridge.rig import Rig
 from sim_backend.device.body import LineModel
 from sim_backend.device.core import VirtualDevice
+from sim_backend.device.native_device import NativeDevice
 from sim_backend.transports.link import (
     MAX_BEHIND_S,
     MAX_SPEED,
@@ -102,6 +104,16 @@ def _slow_link(clock: FakeClock, cost_s: float) -> SimLink:
     """A link whose device needs ``cost_s`` of (fake) wall time per 1 ms tick."""
     link = _link()
     device = link.device
+    if isinstance(device, NativeDevice):
+        run_ticks = device.run_ticks
+
+        def slow_run(n: int, *args: Any) -> tuple[int, list[tuple[int, bytes]]]:
+            ran, pieces = run_ticks(n, *args)
+            clock.t += cost_s * ran
+            return ran, pieces
+
+        device.run_ticks = slow_run  # type: ignore[method-assign]
+        return link
     assert isinstance(device, VirtualDevice)
     step = device.step
 

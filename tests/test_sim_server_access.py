@@ -27,6 +27,7 @@ from eccbridge.rig import Rig
 from eccbridge.rig.errors import RigConnectionError
 from sim_backend.device.body import LineModel
 from sim_backend.device.core import VirtualDevice
+from sim_backend.device.native_device import NativeDevice
 from sim_backend.transports.options import SimOptions
 from sim_backend.transports.server import SimServer
 from sim_backend.transports.tcp_access import MAGIC, preamble
@@ -144,8 +145,8 @@ def test_stop_from_a_second_client_cannot_stop_the_first_ones_run() -> None:
             rig.sleep(0.2)
             rig.command(p.Heartbeat())
             device = server.link.device
-            assert isinstance(device, VirtualDevice)
-            assert device.fw.motion.w[0].mode == 2  # still under speed control
+            assert isinstance(device, VirtualDevice | NativeDevice)
+            assert device.wheel_mode(0) == p.WheelMode.SPEED  # still under speed control
 
 
 def test_an_observer_sees_the_output_and_cannot_drive_the_rig() -> None:

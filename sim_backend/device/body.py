@@ -41,11 +41,12 @@ CONTACT_SLIP = 1
 CONTACT_PIVOT = 2
 """``GROUND_TRUTH.contact`` codes (docs/protocol.md)."""
 
-_CONTACT_OF_PLANAR = {
+CONTACT_OF_PLANAR = {
     PlanarMode.STICK: CONTACT_STICK,
     PlanarMode.SLIP: CONTACT_SLIP,
     PlanarMode.PIVOT: CONTACT_PIVOT,
 }
+"""The ``GROUND_TRUTH.contact`` code of each planar contact mode."""
 
 
 class Truth(NamedTuple):
@@ -81,9 +82,14 @@ class Body(ABC):
             try:
                 self._advance_model(dt_s, duty0, duty1)
             except ModelError as exc:
-                self.model_error = str(exc)
-                log.warning("simulated body (model=%s): the model stopped: %s", self.model, exc)
+                self.stop(str(exc))
         self._advance_free(dt_s, duty1)
+
+    def stop(self, reason: str) -> None:
+        """The model cannot continue, for ``reason``: it keeps its last state from now on (an
+        engine advanced elsewhere, the native device's, reports its error here)."""
+        self.model_error = reason
+        log.warning("simulated body (model=%s): the model stopped: %s", self.model, reason)
 
     @property
     @abstractmethod
@@ -132,7 +138,7 @@ class PlanarBody(Body):
             normal = fx = fy = math.nan
         return Truth(
             st.x_m, st.y_m, st.theta_rad, st.vx_m_s, st.vy_m_s, st.omega_z_rad_s,
-            normal, fx, fy, st.phi1_rad, st.phi2_rad, _CONTACT_OF_PLANAR[st.mode],
+            normal, fx, fy, st.phi1_rad, st.phi2_rad, CONTACT_OF_PLANAR[st.mode],
         )  # fmt: skip
 
 

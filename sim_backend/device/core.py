@@ -215,6 +215,15 @@ class VirtualDevice:
         self._tx.clear()
         return out
 
+    @property
+    def estop_latched(self) -> bool:
+        """Whether the emergency stop is latched."""
+        return self.fw.estop.latched
+
+    def wheel_mode(self, wheel: int) -> int:
+        """A wheel's mode (``TELEMETRY.mode``: idle, duty, speed, profile)."""
+        return self.fw.motion.w[wheel].mode
+
     def fell_behind(self, seconds: float) -> None:
         """A real-time transport could not run the ticks on time and skipped ``seconds``.
 

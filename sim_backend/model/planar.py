@@ -175,7 +175,9 @@ class PlanarRig:
         n, (px, py) = self.engine.contact_forces()
         th = self.engine.y[2]
         c, s = math.cos(th), math.sin(th)
-        return sum(n), c * px - s * py, s * px + c * py
+        # summed left to right (sum() compensates its rounding from Python 3.12 on; the native
+        # device sums in C as here)
+        return n[0] + n[1] + n[2] + n[3], c * px - s * py, s * px + c * py
 
     def gauge(
         self, wrench: tuple[float, float, float], normals: tuple[float, float, float, float]

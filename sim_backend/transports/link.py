@@ -41,6 +41,9 @@ bytes already on the wire), so that an answer is ready when its command's last b
 MAX_BEHIND_S = 0.25
 """Real time: the most wall time the device may trail the clock before device time slips (a
 short stall of a loaded machine is caught up; a device slower than real time is not)."""
+CHUNK_TICKS = 32
+"""Real time: the most ticks run between two looks at the clock (fewer when the slice has not
+room for as many at the cost of the last ones)."""
 LATE_INPUT_S = 0.01
 """Real time: a device trailing the clock by more than this (wall time) gets the host's bytes at
 its own present, so that it answers without first catching up."""
@@ -63,6 +66,18 @@ class DeviceCore(Protocol):
     def step(self) -> None: ...
 
     def drain(self) -> bytes: ...
+
+
+class BatchDevice(DeviceCore, Protocol):
+    """A device that runs many ticks per call (the native virtual device): the same ticks as
+    :meth:`step` and :meth:`drain` one by one, but it follows the line to the host itself."""
+
+    def run_ticks(
+        self, n: int, link_tick: int, tick_s: float, line: Wire, stop_on_output: bool
+    ) -> tuple[int, list[tuple[int, bytes]]]:
+        """Up to ``n`` ticks from the link's tick ``link_tick``: the ticks run and each tick's
+        output with its link tick; ``stop_on_output`` ends the batch at the first output."""
+        ...
 
 
 class Wire:
@@ -147,6 +162,11 @@ class Wire:
         if self._tx_free <= t_s:
             return 0
         return math.ceil((self._tx_free - t_s) / self.byte_s - 1e-9)
+
+    @property
+    def tx_free_s(self) -> float:
+        """When the transmitter has sent the last byte given to it (-inf: never given one)."""
+        return self._tx_free
 
     def next_arrival_s(self) -> float | None:
         """When the next byte not yet taken arrives, or None if the wire is empty."""
@@ -279,16 +299,18 @@ class SimLink:
         t_s = self.now_s if at_s is None else at_s
         self.to_device.send(self.injector.mangle(bytes(data), Direction.TO_DEVICE), t_s)
 
-    def deliver(self, t_s: float) -> None:
+    def deliver(self, t_s: float) -> bool:
         """Hand the device the host bytes that have arrived by ``t_s`` (at most :attr:`now_s`).
 
         Frame by frame, each at the arrival of its delimiter: what the device answers leaves
-        then. Bytes that arrive while the bootloader runs are lost.
+        then. Bytes that arrive while the bootloader runs are lost. Returns whether the device
+        answered anything.
         """
         t_s = min(t_s, self.ticks * self.tick_s)
         wire = self.to_device
         device = self.device
         booted = self.ticks >= self._boot_tick
+        answered = False
         while wire._segments:
             first = wire._segments[0][0]
             assert isinstance(first, float)
@@ -303,25 +325,85 @@ class SimLink:
             device.feed(data)
             out = device.drain()
             if out:
+                answered = True
                 self.to_host.send(self.injector.mangle(out, Direction.TO_HOST), at)
                 self.answer_due_s = self.to_host.last_arrival_s()
+        return answered
 
-    def advance(self, n_ticks: int = 1) -> None:
-        """Run ``n_ticks`` ticks: deliver arrived bytes, step the device, queue its output."""
+    def advance(self, n_ticks: int = 1, *, until_output: bool = False) -> int:
+        """Run ``n_ticks`` ticks: deliver arrived bytes, step the device, queue its output.
+
+        With ``until_output`` it stops after the first tick that put bytes on the line to the
+        host (an answer or the tick's own output). Returns the ticks run. A device that runs
+        batches of ticks (:class:`BatchDevice`) gets them between the arrivals of host bytes.
+        """
+        if hasattr(self.device, "run_ticks"):
+            return self._advance_batches(n_ticks, until_output)
         device = self.device
         to_device, to_host = self.to_device, self.to_host
         tick_s = self.tick_s
-        for _ in range(n_ticks):
+        for ran in range(1, n_ticks + 1):
             t = self.ticks * tick_s
-            if to_device._segments:
-                self.deliver(t)
+            sent = self.deliver(t) if to_device._segments else False
             self.rx_s = t
             if self.ticks >= self._boot_tick:
                 device.step()
                 out = device.drain()
                 if out:
+                    sent = True
                     to_host.send(self.injector.mangle(out, Direction.TO_HOST), t)
             self.ticks += 1
+            if until_output and sent:
+                return ran
+        return n_ticks
+
+    def _advance_batches(self, n_ticks: int, until_output: bool) -> int:
+        """:meth:`advance` for a :class:`BatchDevice`: the same ticks, in as few calls as the
+        host's bytes allow (a batch ends where the next of them arrives)."""
+        device: BatchDevice = self.device  # type: ignore[assignment]
+        to_device, to_host = self.to_device, self.to_host
+        tick_s = self.tick_s
+        faults = self.faults
+        # A lossy line to the host puts fewer bytes on the wire than the device wrote: the device
+        # cannot follow it past its own output.
+        lossy = faults.drop_rate > 0.0 and faults.applies_to(Direction.TO_HOST)
+        mangle = self.injector.mangle
+        ran = 0
+        while ran < n_ticks:
+            t = self.ticks * tick_s
+            sent = self.deliver(t) if to_device._segments else False
+            self.rx_s = t
+            n = n_ticks - ran
+            if to_device._segments:
+                first = to_device._segments[0][0]
+                assert isinstance(first, float)
+                n = min(n, self._ticks_before(first))
+            if self.ticks < self._boot_tick:
+                n = min(n, self._boot_tick - self.ticks)
+                self.ticks += n
+                ran += n
+                continue
+            if until_output and sent:
+                n = 1
+            got, pieces = device.run_ticks(n, self.ticks, tick_s, to_host, until_output or lossy)
+            for tick, out in pieces:
+                to_host.send(mangle(out, Direction.TO_HOST), tick * tick_s)
+            self.ticks += got
+            ran += got
+            if until_output and (sent or pieces):
+                break
+        return ran
+
+    def _ticks_before(self, t_s: float) -> int:
+        """How many ticks from now (at least 1) start before link time ``t_s``: the ticks that
+        run before the one at whose start something arriving at ``t_s`` is delivered."""
+        tick_s = self.tick_s
+        j = max(self.ticks + 1, math.ceil(t_s / tick_s))
+        while j * tick_s < t_s:
+            j += 1
+        while j - 1 > self.ticks and (j - 1) * tick_s >= t_s:
+            j -= 1
+        return j - self.ticks
 
     def advance_to(self, t_s: float) -> int:
         """Advance until link time reaches ``t_s``; returns the number of ticks run."""
@@ -368,6 +450,10 @@ class SimLink:
         limit = self.now_s + (cap_s if timeout_s is None else timeout_s)
         # Round up: a timeout shorter than a tick still lets one tick run, so time always moves.
         limit_ticks = max(self.ticks + 1, math.ceil(limit / self.tick_s - 1e-9))
+        after = self.faults.disconnect_after_s
+        if after is not None:
+            # not past the pulled cable: host_available() raises at the first tick after it
+            limit_ticks = min(limit_ticks, self.ticks + self._ticks_before(after))
         while self.host_available() < size and self.ticks < limit_ticks:
             nxt = self.to_host.next_arrival_s()
             if nxt is not None and self.to_host.pending >= size:
@@ -376,7 +462,8 @@ class SimLink:
                 target = min(limit_ticks, max(self.ticks + 1, math.ceil(need / self.tick_s - 1e-9)))
                 self.advance(target - self.ticks)
             else:
-                self.advance(1)
+                # Nothing (or not enough) in flight: run until the device sends something.
+                self.advance(limit_ticks - self.ticks, until_output=True)
         return self.host_read(size)
 
 
@@ -456,12 +543,19 @@ class RealTimeDriver:
         ahead = min(link.input_horizon_s(now), now + LOOKAHEAD_S)
         end = max(math.floor(now / tick_s + 1e-9) + 1, math.ceil(ahead / tick_s - 1e-9))
         ran = 0
+        n = 2
         while link.ticks < end:
-            n = min(end - link.ticks, 2)
+            n = min(end - link.ticks, n)
+            before = self.clock()
             link.advance(n)
             ran += n
-            if self.clock() - start > SLICE_WALL_S:
+            after = self.clock()
+            left = SLICE_WALL_S - (after - start)
+            if left < 0.0:
                 break
+            # as many ticks as the slice has room for at the cost of the last ones
+            per_tick = (after - before) / n
+            n = CHUNK_TICKS if per_tick * CHUNK_TICKS <= left else max(1, int(left / per_tick))
         link.deliver(link.now_s)
         if ran:
             lag = self.clock() - self.wall_time(link.now_s - tick_s)

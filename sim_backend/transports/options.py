@@ -29,7 +29,8 @@ from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
-from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.core import DeviceConfig
+from sim_backend.device.native_device import virtual_device
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
@@ -135,7 +136,7 @@ class SimOptions:
             measure_loop=measure_loop,
         )
         model = self.model
-        return lambda: VirtualDevice(model, config)
+        return lambda: virtual_device(model, config)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""

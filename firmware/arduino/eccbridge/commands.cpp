@@ -100,8 +100,8 @@ Result set_telemetry(Device* d, const ProtoFrame& f) {
         return fail(E_OUT_OF_RANGE, 1);
     }
     uint16_t granted;
-    d->tel_n = commands_telemetry_divider(m.rate_hz, ECCB_CONTROL_RATE_HZ, ECCB_MAX_TELEMETRY_HZ,
-                                          &granted);
+    d->tel_n = commands_telemetry_divider(m.rate_hz, ECCB_CONTROL_RATE_HZ,
+                                          ECCB_TELEMETRY_CAP(m.ground_truth), &granted);
     d->tel_countdown = 1;  // the first frame at the next tick
     return ok(granted);
 }
@@ -282,8 +282,7 @@ MsgHelloReply commands_hello_reply(const Device& d) {
     m.max_telemetry_hz = ECCB_MAX_TELEMETRY_HZ;
     m.watchdog_ms = d.host_wd.timeout_ms();
     m.baud = ECCB_BAUD;
-    m.capabilities = CAP_CLOSED_LOOP_SPEED | CAP_TIME_PROFILES | CAP_ANGLE_PROFILES |
-                     CAP_HW_WATCHDOG | CAP_RT_ESTOP;
+    m.capabilities = ECCB_CAPABILITIES;
     return m;
 }
 

@@ -16,10 +16,17 @@
 
 // HELLO_REPLY.board (docs/protocol.md section 4): 1 Arduino Uno, 2 Arduino Mega 2560. Host builds
 // (unit tests) report the Uno.
+#ifndef ECCB_BOARD_ID
 #if defined(__AVR_ATmega2560__)
 #define ECCB_BOARD_ID 2
 #else
 #define ECCB_BOARD_ID 1
+#endif
+#endif
+// HELLO_REPLY.capabilities (docs/protocol.md section 4).
+#ifndef ECCB_CAPABILITIES
+#define ECCB_CAPABILITIES \
+    (CAP_CLOSED_LOOP_SPEED | CAP_TIME_PROFILES | CAP_ANGLE_PROFILES | CAP_HW_WATCHDOG | CAP_RT_ESTOP)
 #endif
 
 // ---- Serial line ----------------------------------------------------------------------------
@@ -125,6 +132,13 @@
 #define ECCB_MAX_TELEMETRY_HZ                                                                  \
     (ECCB_MAX_TELEMETRY_HZ_LINE < ECCB_CONTROL_RATE_HZ ? (uint16_t)ECCB_MAX_TELEMETRY_HZ_LINE \
                                                        : (uint16_t)ECCB_CONTROL_RATE_HZ)
+// The rate cap SET_TELEMETRY applies, given the frame's ground_truth flag (validated, else unused
+// by the firmware). The simulator's build of this code (sim_backend/device/native_board.cpp)
+// defines it to record the flag and to lower the cap for the GROUND_TRUTH frame that follows each
+// telemetry frame there; the identity above and ECCB_BAUD it sets at run time likewise.
+#ifndef ECCB_TELEMETRY_CAP
+#define ECCB_TELEMETRY_CAP(ground_truth) ECCB_MAX_TELEMETRY_HZ
+#endif
 
 #if (1000000UL % ECCB_CONTROL_RATE_HZ) != 0
 #error "ECCB_CONTROL_RATE_HZ must divide 1000000"
