@@ -1,34 +1,42 @@
 """Benchmark of the virtual device: the core share it needs in real time, and its top speed-up.
 
 Run ``python benchmarks/bench_sim_device.py`` from the repository root (``--quick`` for a short
-run). The workload is the one the issue names: 1 kHz control (both wheels in closed-loop speed
+run). The workload is the one issue 13 names: 1 kHz control (both wheels in closed-loop speed
 control on the physics), telemetry at 500 Hz on a 1 Mbaud line, a host reading the pty and
 sending heartbeats. The body is the device's default, the planar model (``--model line`` for the
-paper's 1-D model); ``--w1-speed 0`` keeps wheel 1 still, a run the planar model can follow for
-as long as it lasts (with wheel 1 driven it stops at the first pivot, which the benchmark then
-says, since a stopped model costs nothing). Everything is measured in the same run, as ratios:
+paper's 1-D model); ``--w1-speed 0`` keeps wheel 1 still. Measured in the same run, each the best
+and the median of three (the machine is shared and noisy), for the native device (the sketch's
+C++, :mod:`sim_backend.device.native_device`) and, as the baseline, the Python port of the
+firmware (``ECCBRIDGE_DEVICE_NATIVE=0``), as ratios:
 
 1. **core share in real time**: ``eccbridge sim``'s server loop (:class:`SimServer`: pty,
-   ``select``, line pacing, device, physics) runs in a thread for a few seconds of wall time
-   while a pyserial client reads its pty; the share is the server thread's CPU time over the wall
-   time (``time.thread_time``), goal < 5 % (issue 13; it was < 25 %). Also without the physics's
-   ground truth, and with.
-2. **flat out**: the same device and line advanced as fast as possible (no pacing, no pty):
-   device seconds per CPU second, the upper bound of any speed-up; goal >= 40x real time.
-3. **sustained speed-up**: the real-time server at rising ``--speed`` until it falls behind
-   (the driver's worst lag over 20 ms of wall time, device time short of speed x wall by more
-   than 2 %, device time slipped, or a telemetry frame lost on the way to the host); the
-   highest speed it held is reported. The host runs in its own process, as it does with
-   ``eccbridge sim``.
+   ``select``, line pacing, device, physics) runs for a few seconds of wall time while a pyserial
+   client in another process reads its pty; the share is the server thread's CPU time over the
+   wall time (``time.thread_time``), goal < 5 % (issue 13). Also with the ground truth, and, as
+   the floor of the server itself, a null device that runs no ticks at all;
+2. **flat out**: the same device and line advanced as fast as possible (no pacing, no pty; the
+   host's decoding of what arrives is done after the clock stops): device seconds per CPU
+   second, the upper bound of any speed-up; goal >= 40x real time;
+3. **sustained speed-up** (native device): the real-time server at rising ``--speed`` until it
+   falls behind (the driver's worst lag over 20 ms of wall time, device time short of speed x
+   wall by more than 2 %, device time slipped, or a telemetry frame lost on the way to the host);
+   the highest speed it held.
+
+A run in which the planar model stops (it cannot follow every gait) is said so, since a stopped
+model costs nothing.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing
+import os
+import statistics
 import sys
 import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.queues import Queue
 from typing import Any
@@ -37,16 +45,18 @@ import serial
 
 from eccbridge import protocol as p
 from sim_backend.device.body import BodyModel, LineModel, PlanarModel
-from sim_backend.device.core import VirtualDevice
+from sim_backend.device.native_device import library
 from sim_backend.transports.options import SimOptions
 from sim_backend.transports.server import SimServer
 
 BAUD = 1_000_000
 TEL_HZ = 500
+REPEATS = 3
 MODEL: BodyModel = PlanarModel()
 """The body (``--model``): the planar model by default, as the simulated device."""
 W1_SPEED = -8.0
 """Wheel 1's speed setpoint (``--w1-speed``); wheel 0's is 10 rad/s."""
+BACKENDS = ("native", "python")
 
 
 @dataclass
@@ -72,6 +82,20 @@ class RealTime:
             and self.tel_lost == 0
             and self.slipped_s == 0.0
         )
+
+
+@contextmanager
+def backend(name: str) -> Iterator[None]:
+    """Devices built inside run on ``name``: the native device or the Python port."""
+    before = os.environ.get("ECCBRIDGE_DEVICE_NATIVE")
+    os.environ["ECCBRIDGE_DEVICE_NATIVE"] = "1" if name == "native" else "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["ECCBRIDGE_DEVICE_NATIVE"]
+        else:
+            os.environ["ECCBRIDGE_DEVICE_NATIVE"] = before
 
 
 def setup_commands(ground_truth: bool, w1_speed: float) -> list[p.Message]:
@@ -116,13 +140,47 @@ def _client(
     out.put((len(tel), lost))
 
 
-def real_time(speed: float, seconds: float, ground_truth: bool = False) -> RealTime:
+class NullDevice:
+    """A device core whose ticks cost nothing and send nothing, but which plans telemetry as the
+    workload's (every second tick), so that the server wakes as often: what it costs by itself."""
+
+    tick_s = 0.001
+
+    def __init__(self) -> None:
+        self.ticks = 0
+
+    def feed(self, data: bytes) -> None:
+        """Bytes arrive and are forgotten."""
+
+    def run_ticks(self, n: int, *_args: object) -> tuple[int, list[tuple[int, bytes]]]:
+        """``n`` ticks that do nothing."""
+        self.ticks += n
+        return n, []
+
+    def step(self) -> None:
+        """A tick that does nothing."""
+        self.ticks += 1
+
+    def drain(self) -> bytes:
+        """Nothing to send."""
+        return b""
+
+    def ticks_to_output(self) -> int | None:
+        """The next even tick."""
+        return self.ticks % 2
+
+
+def real_time(
+    speed: float, seconds: float, ground_truth: bool = False, null: bool = False
+) -> RealTime:
     """The server in this process's main thread, the host in another; server CPU over wall.
 
     The clock starts once the host has opened the pty and sent its setup, so start-up time of
     the client process does not dilute the share.
     """
     server = SimServer(SimOptions(MODEL, baud=BAUD, speed=speed), on_notice=lambda _text: None)
+    if null:
+        server.link.device = NullDevice()
     ctx = multiprocessing.get_context("spawn")
     queue: Queue[tuple[int, int]] = ctx.Queue()
     ready, done = ctx.Event(), ctx.Event()
@@ -166,82 +224,109 @@ def flat_out(device_s: float, ground_truth: bool = False) -> float:
     link = SimOptions(MODEL, baud=BAUD).build_link(measure_loop=True)
     for seq, msg in enumerate(setup_commands(ground_truth, W1_SPEED), start=1):
         link.host_write(p.encode(msg, seq))
-    dec = p.StreamDecoder()
+    received = bytearray()
     ticks = int(device_s * 1000)
     c0 = time.process_time()
     for k in range(0, ticks, 10):
         if k % 100 == 0:
             link.host_write(p.encode(p.Heartbeat(), 1000 + k // 100))
         link.advance(10)
-        dec.feed(link.host_read())
+        received += link.host_read()
     cpu = time.process_time() - c0
-    assert isinstance(link.device, VirtualDevice)
+    tel = [f for f in p.StreamDecoder().feed(bytes(received)) if isinstance(f.msg, p.Telemetry)]
+    if len(tel) < 0.9 * TEL_HZ * device_s:
+        raise RuntimeError(f"flat out: only {len(tel)} telemetry frames in {device_s:g} s")
     _warn_if_stopped(link.device)
     return device_s / cpu
+
+
+def best_median(runs: list[float], best: Callable[[list[float]], float]) -> tuple[float, float]:
+    return best(runs), statistics.median(runs)
+
+
+def _row(name: str, runs: list[RealTime]) -> None:
+    shares = [100 * r.share for r in runs]
+    lag = max(r.max_lag_s for r in runs)
+    tel = sum(r.telemetry for r in runs)
+    lost = sum(r.tel_lost for r in runs)
+    print(
+        f"{name:<40} {min(shares):6.1f} {statistics.median(shares):6.1f} {1000 * lag:7.1f}"
+        f" {tel:6d} {lost:5d}"
+    )
 
 
 def main() -> None:
     global MODEL, W1_SPEED
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="shorter runs (about 15 s in all)")
+    ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--model", choices=("planar", "line"), default="planar", help="the body")
     ap.add_argument("--w1-speed", type=float, default=-8.0, help="wheel 1's setpoint, rad/s")
     args = ap.parse_args()
     MODEL = PlanarModel() if args.model == "planar" else LineModel()
     W1_SPEED = args.w1_speed
-    secs = 2.0 if args.quick else 5.0
+    secs = 2.0 if args.quick else 4.0
+    if library() is None:
+        sys.exit("bench_sim_device: the native device does not build here (g++, the sketch)")
     print("eccbridge virtual device benchmark: 1 kHz control, 500 Hz telemetry, 1 Mbaud")
     print(f"model={args.model}, speed setpoints: wheel 0 10 rad/s, wheel 1 {W1_SPEED:g} rad/s")
-    print(f"python {sys.version.split()[0]}")
+    print(f"python {sys.version.split()[0]}, best and median of {REPEATS}")
     print()
-    print(
-        f"{'run':<34} {'wall s':>7} {'cpu s':>7} {'core %':>7} {'lag ms':>7} "
-        f"{'dev/wall':>8} {'tel':>6} {'lost':>5}"
-    )
-    rows = [
-        ("real time (x1)", real_time(1.0, secs)),
-        ("real time (x1) + ground truth", real_time(1.0, secs, ground_truth=True)),
-    ]
-    for name, r in rows:
-        print(
-            f"{name:<34} {r.wall_s:7.2f} {r.cpu_s:7.3f} {100 * r.share:7.1f} "
-            f"{1000 * r.max_lag_s:7.2f} {r.device_s / r.wall_s:8.2f} {r.telemetry:6d} "
-            f"{r.tel_lost:5d}"
-        )
-    bound = flat_out(4.0 * secs)
-    bound_gt = flat_out(4.0 * secs, ground_truth=True)
-    print(
-        f"{'flat out (no pacing, no pty)':<34} {'':>7} {'':>7} {100 / bound:7.1f} {'':>7} "
-        f"{bound:8.2f}"
-    )
-    print(
-        f"{'flat out + ground truth':<34} {'':>7} {'':>7} {100 / bound_gt:7.1f} {'':>7} "
-        f"{bound_gt:8.2f}"
-    )
+    print(f"{'real time (x1): server thread':<40} {'best %':>6} {'med %':>6} {'lag ms':>7}"
+          f" {'tel':>6} {'lost':>5}")  # fmt: skip
+    _row("null device (the server alone)", [real_time(1.0, secs, null=True) for _ in "abc"])
+    share: dict[tuple[str, bool], list[RealTime]] = {}
+    for name in BACKENDS:
+        for gt in (False, True):
+            with backend(name):
+                runs = [real_time(1.0, secs, ground_truth=gt) for _ in range(REPEATS)]
+            share[name, gt] = runs
+            _row(f"{name}{' + ground truth' if gt else ''}", runs)
+    print()
+    print(f"{'flat out: x real time (CPU)':<40} {'best':>6} {'median':>7}")
+    flat: dict[tuple[str, bool], tuple[float, float]] = {}
+    for name in BACKENDS:
+        for gt in (False, True):
+            device_s = 4.0 * secs if name == "native" else secs
+            with backend(name):
+                runs = [flat_out(device_s, gt) for _ in range(REPEATS)]
+            flat[name, gt] = best_median(runs, max)
+            b, m = flat[name, gt]
+            print(f"{name + (' + ground truth' if gt else ''):<40} {b:6.1f}x {m:6.1f}x")
+    print()
     best = 1.0
     speed = 2.0
-    while speed <= 0.9 * bound * 2:
-        r = real_time(speed, secs / 2)
-        mark = "held" if r.held else "fell behind"
-        print(
-            f"{f'real time x{speed:g}':<34} {r.wall_s:7.2f} {r.cpu_s:7.3f} "
-            f"{100 * r.share:7.1f} {1000 * r.max_lag_s:7.2f} {r.device_s / r.wall_s:8.2f} "
-            f"{r.telemetry:6d} {r.tel_lost:5d}  {mark}"
-        )
-        if not r.held:
-            break
-        best = speed
-        speed *= 1.5 if speed >= 8 else 2.0
-    share = rows[0][1].share
+    bound = flat["native", False][0]
+    print(f"{'sustained (native)':<18} {'core %':>7} {'lag ms':>7} {'dev/wall':>8} {'tel':>6}"
+          f" {'lost':>5}")  # fmt: skip
+    with backend("native"):
+        while speed <= 0.9 * bound * 2:
+            r = real_time(speed, secs / 2)
+            mark = "held" if r.held else "fell behind"
+            print(
+                f"{f'x{speed:g}':<18} {100 * r.share:7.1f} {1000 * r.max_lag_s:7.2f} "
+                f"{r.device_s / r.wall_s:8.2f} {r.telemetry:6d} {r.tel_lost:5d}  {mark}"
+            )
+            if not r.held:
+                break
+            best = speed
+            speed *= 1.5 if speed >= 8 else 2.0
+    native_share = [100 * r.share for r in share["native", False]]
+    python_share = [100 * r.share for r in share["python", False]]
+    nb, nm = min(native_share), statistics.median(native_share)
+    fb, fm = flat["native", False]
+    pb = flat["python", False][0]
     print()
     print(
-        f"core share at 1 kHz control + 500 Hz telemetry: {100 * share:.1f} % "
-        f"(goal < 5 %: {'met' if share < 0.05 else 'NOT met'})"
+        f"core share at x1 (native): best {nb:.1f} %, median {nm:.1f} % (goal < 5 %: "
+        f"{'met' if nb < 5 else 'NOT met'} on the best, {'met' if nm < 5 else 'NOT met'} on the"
+        f" median); the Python port: best {min(python_share):.1f} %"
     )
     print(
-        f"flat out: x{bound:.1f} real time (goal >= x40: {'met' if bound >= 40 else 'NOT met'}); "
-        f"highest sustained speed-up: x{best:g}"
+        f"flat out (native): best x{fb:.1f}, median x{fm:.1f} real time (goal >= x40: "
+        f"{'met' if fb >= 40 else 'NOT met'} on the best, {'met' if fm >= 40 else 'NOT met'} on"
+        f" the median); x{fb / pb:.1f} the Python port's best (x{pb:.1f})"
     )
+    print(f"highest sustained speed-up (native): x{best:g}")
 
 
 if __name__ == "__main__":

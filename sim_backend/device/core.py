@@ -224,6 +224,21 @@ class VirtualDevice:
         """A wheel's mode (``TELEMETRY.mode``: idle, duty, speed, profile)."""
         return self.fw.motion.w[wheel].mode
 
+    def ticks_to_output(self) -> int | None:
+        """Ticks from the next one until one that sends something, as far as the firmware
+        knows (its next telemetry frame, an event waiting for room, its host watchdog's trip);
+        None if it plans nothing. Events of a profile are not foreseen."""
+        dev = self.fw
+        if dev.out.events.ev:
+            return 0
+        k = dev.tel_countdown - 1 if dev.tel_n else None
+        wd = dev.host_wd
+        if wd.armed and not wd.tripped:
+            left = wd.timeout_us - ((self.t_us - wd.last_us) & 0xFFFF_FFFF)
+            w = max(0, -(-left // fw.CONTROL_PERIOD_US))
+            k = w if k is None else min(k, w)
+        return k
+
     def fell_behind(self, seconds: float) -> None:
         """A real-time transport could not run the ticks on time and skipped ``seconds``.
 

@@ -59,6 +59,7 @@ struct VbIo {
     int32_t engine_error;   // the bound engine's error code once it stopped (0 while it runs)
     int32_t truth_wanted;   // the next tick sends telemetry and ground truth
     int32_t truth_error;    // the bound engine could not give the forces for ground truth
+    int32_t alert;          // set with either of the two above (Python clears it)
     int32_t estop_latched;
 };
 
@@ -249,6 +250,7 @@ void send_ground_truth(Board* b) {
             double out[6];
             if (e.forces(e.run, out) != 0) {
                 b->io.truth_error = 1;
+                b->io.alert = 1;
             } else {
                 // PlanarRig.contact_forces: the four normals summed left to right, the friction
                 // turned from body to world axes
@@ -351,6 +353,7 @@ void tick(Board* b) {
         if (code != 0) {
             b->engine_stopped = true;
             io.engine_error = code;
+            io.alert = 1;
         }
     }
     ++io.ticks;
@@ -558,6 +561,27 @@ void vb_fell_behind(void* p) {
     Board* b = (Board*)p;
     b->dev.sched.overruns = (uint16_t)(b->dev.sched.overruns + 1u);
     b->dev.sched.overran = true;
+}
+
+// Ticks from the next one until one that sends something, as far as the board knows: its next
+// telemetry frame, an event waiting for room, its host watchdog's trip; -1 when none is planned.
+int vb_ticks_to_output(void* p) {
+    const Board* b = (const Board*)p;
+    const Device& d = b->dev;
+    if (d.out.events.count != 0) {
+        return 0;
+    }
+    int64_t k = d.tel_n != 0 ? (int64_t)d.tel_countdown - 1 : -1;
+    const HostWatchdog& wd = d.host_wd;
+    if (wd.armed && !wd.tripped) {
+        const uint32_t elapsed = now_us(b) - wd.last_us;
+        const int64_t w = elapsed >= wd.timeout_us
+                              ? 0
+                              : ((int64_t)(wd.timeout_us - elapsed) + ECCB_CONTROL_PERIOD_US - 1) /
+                                    (int64_t)ECCB_CONTROL_PERIOD_US;
+        k = k < 0 || w < k ? w : k;
+    }
+    return (int)k;
 }
 
 // What tests look at: a wheel's mode, the last duty the firmware computed.

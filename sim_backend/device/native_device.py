@@ -89,7 +89,7 @@ class VbIo(ctypes.Structure):
         ("motor_duty", _D * 2), ("ticks", _U64), ("rx_overflows", _U64),
         ("frames_received", _U64), ("out", _PTR), ("out_len", _U32), ("n_pieces", _U32),
         ("piece_tick", _PTR), ("piece_end", _PTR), ("engine_error", _I32),
-        ("truth_wanted", _I32), ("truth_error", _I32), ("estop_latched", _I32),
+        ("truth_wanted", _I32), ("truth_error", _I32), ("alert", _I32), ("estop_latched", _I32),
     ]  # fmt: skip
 
 
@@ -135,6 +135,8 @@ def library() -> ctypes.CDLL | None:
     lib.vb_feed.restype = None
     lib.vb_run.argtypes = [_PTR, ctypes.c_int]
     lib.vb_run.restype = ctypes.c_int
+    lib.vb_ticks_to_output.argtypes = [_PTR]
+    lib.vb_ticks_to_output.restype = ctypes.c_int
     lib.vb_wheel_mode.argtypes = [_PTR, ctypes.c_int]
     lib.vb_wheel_mode.restype = ctypes.c_int
     lib.vb_duty_out.argtypes = [_PTR, ctypes.c_int]
@@ -149,11 +151,12 @@ def native_wanted() -> bool:
 
 
 def virtual_device(
-    model: BodyModel | None = None, config: DeviceConfig | None = None
+    model: BodyModel | None = None, config: DeviceConfig | None = None, native: bool = True
 ) -> VirtualDevice | NativeDevice:
-    """A virtual device: the native one where it builds, else (or traced) the Python port."""
+    """A virtual device: the native one where it builds and ``native`` asks for it, else (or
+    traced) the Python port."""
     cfg = config or DeviceConfig()
-    lib = library() if native_wanted() and not cfg.trace else None
+    lib = library() if native and not cfg.trace else None
     if lib is None:
         return VirtualDevice(model, cfg)
     return NativeDevice(model, cfg, lib)
@@ -202,6 +205,7 @@ class NativeDevice:
         self._finalizer = weakref.finalize(self, lib.vb_free, board)
         self._io = io = VbIo.from_address(lib.vb_io(board))
         self._run = lib.vb_run
+        self._run_args: tuple[float, float, bool] | None = None
         self._piece_tick = (_I64 * PIECES_CAP).from_address(io.piece_tick)
         self._piece_end = (_U32 * PIECES_CAP).from_address(io.piece_end)
         self._engine = self._bind(self.body)
@@ -294,6 +298,7 @@ class NativeDevice:
     def step(self) -> None:
         """One control tick of ``loop()``, then the physics over the tick; output to drain."""
         io = self._io
+        self._run_args = None
         io.line_mode = 0
         io.backlog = self.tx_backlog()
         io.stop_on_output = 1
@@ -321,12 +326,13 @@ class NativeDevice:
         does after a tick whose physics stopped).
         """
         io = self._io
-        io.line_mode = 1
         io.link_tick = link_tick
-        io.tick_s = tick_s
         io.tx_free_s = line.tx_free_s
-        io.byte_s = line.byte_s
-        io.stop_on_output = stop_on_output
+        args = (tick_s, line.byte_s, stop_on_output)
+        if args != self._run_args:  # seldom changes: a foreign struct's fields cost to write
+            self._run_args = args
+            io.line_mode = 1
+            io.tick_s, io.byte_s, io.stop_on_output = args
         ran = self._ticks(n)
         pieces: list[tuple[int, bytes]] = []
         count = io.n_pieces
@@ -342,12 +348,15 @@ class NativeDevice:
 
     def _ticks(self, n: int) -> int:
         io = self._io
-        if self._engine is not None:
+        engine = self._engine
+        if engine is not None:
             ran: int = self._run(self._board, n)
-            if io.engine_error and self.body.model_error is None:
-                self.body.stop(planar_native.error_message(self._engine.run))
-            if io.truth_error:
-                raise ModelError(planar_native.error_message(self._engine.run))
+            if io.alert:
+                io.alert = 0
+                if io.engine_error and self.body.model_error is None:
+                    self.body.stop(planar_native.error_message(engine.run))
+                if io.truth_error:
+                    raise ModelError(planar_native.error_message(engine.run))
             return ran
         body, run, board, dt = self.body, self._run, self._board, self._dt
         pieces = io.n_pieces
@@ -365,6 +374,13 @@ class NativeDevice:
             if (io.stop_on_output and io.n_pieces != pieces) or io.n_pieces >= PIECES_CAP - 1:
                 break
         return ran
+
+    def ticks_to_output(self) -> int | None:
+        """Ticks from the next one until one that sends something, as far as the firmware
+        knows (its next telemetry frame, an event waiting for room, its host watchdog's trip);
+        None if it plans nothing. Events of a profile are not foreseen."""
+        k = int(self._lib.vb_ticks_to_output(self._board))
+        return None if k < 0 else k
 
     def fell_behind(self, seconds: float) -> None:
         """A real-time transport skipped ``seconds``: an overrun, as on the board (core.py)."""

@@ -41,9 +41,9 @@ bytes already on the wire), so that an answer is ready when its command's last b
 MAX_BEHIND_S = 0.25
 """Real time: the most wall time the device may trail the clock before device time slips (a
 short stall of a loaded machine is caught up; a device slower than real time is not)."""
-CHUNK_TICKS = 32
-"""Real time: the most ticks run between two looks at the clock (fewer when the slice has not
-room for as many at the cost of the last ones)."""
+MAX_IDLE_S = 0.02
+"""Real time: the longest a device with no output planned is left without running its ticks
+(the output it did not foresee, an event of a profile say, waits at most this long)."""
 LATE_INPUT_S = 0.01
 """Real time: a device trailing the clock by more than this (wall time) gets the host's bytes at
 its own present, so that it answers without first catching up."""
@@ -367,7 +367,8 @@ class SimLink:
         # A lossy line to the host puts fewer bytes on the wire than the device wrote: the device
         # cannot follow it past its own output.
         lossy = faults.drop_rate > 0.0 and faults.applies_to(Direction.TO_HOST)
-        mangle = self.injector.mangle
+        mangles = faults.mangles and faults.applies_to(Direction.TO_HOST)
+        mangle, send = self.injector.mangle, to_host.send
         ran = 0
         while ran < n_ticks:
             t = self.ticks * tick_s
@@ -387,7 +388,7 @@ class SimLink:
                 n = 1
             got, pieces = device.run_ticks(n, self.ticks, tick_s, to_host, until_output or lossy)
             for tick, out in pieces:
-                to_host.send(mangle(out, Direction.TO_HOST), tick * tick_s)
+                send(mangle(out, Direction.TO_HOST) if mangles else out, tick * tick_s)
             self.ticks += got
             ran += got
             if until_output and (sent or pieces):
@@ -411,6 +412,18 @@ class SimLink:
         if n:
             self.advance(n)
         return n
+
+    def next_output_s(self) -> float | None:
+        """Link time of the next tick that sends something, as far as the device knows (its
+        next telemetry frame, an event waiting for room, its watchdog's trip; a device that
+        cannot say may send at any tick); None if it plans nothing."""
+        if self.ticks < self._boot_tick:
+            return self._boot_tick * self.tick_s
+        plan = getattr(self.device, "ticks_to_output", None)
+        if plan is None:
+            return self.now_s
+        k = plan()
+        return None if k is None else (self.ticks + k) * self.tick_s
 
     def input_horizon_s(self, t_s: float) -> float:
         """Up to when every host byte is known at link time ``t_s``: a byte the host writes from
@@ -500,6 +513,7 @@ class RealTimeDriver:
         self.slipped_s = 0.0
         """Device seconds given up so that the device stays answerable (0 while it keeps up)."""
         self.slips = 0
+        self._tick_cost_s = 0.0  # wall time per tick of the last batch (0: none run yet)
 
     def start(self) -> None:
         """Let link time 0 be now."""
@@ -543,22 +557,23 @@ class RealTimeDriver:
         ahead = min(link.input_horizon_s(now), now + LOOKAHEAD_S)
         end = max(math.floor(now / tick_s + 1e-9) + 1, math.ceil(ahead / tick_s - 1e-9))
         ran = 0
-        n = 2
+        before = start
         while link.ticks < end:
-            n = min(end - link.ticks, n)
-            before = self.clock()
+            # as many ticks as the slice has room for at the cost of the last ones (2 at first)
+            cost = self._tick_cost_s
+            room = (SLICE_WALL_S - (before - start)) / cost if cost > 0.0 else 2.0
+            n = min(end - link.ticks, max(1, int(room)))
             link.advance(n)
             ran += n
             after = self.clock()
-            left = SLICE_WALL_S - (after - start)
-            if left < 0.0:
+            self._tick_cost_s = (after - before) / n
+            before = after
+            if after - start > SLICE_WALL_S:
                 break
-            # as many ticks as the slice has room for at the cost of the last ones
-            per_tick = (after - before) / n
-            n = CHUNK_TICKS if per_tick * CHUNK_TICKS <= left else max(1, int(left / per_tick))
-        link.deliver(link.now_s)
+        if link.to_device._segments:
+            link.deliver(link.now_s)
         if ran:
-            lag = self.clock() - self.wall_time(link.now_s - tick_s)
+            lag = before - self.wall_time(link.now_s - tick_s)
             self.max_lag_s = max(self.max_lag_s, lag)
         return ran
 
@@ -575,18 +590,29 @@ class RealTimeDriver:
             self.on_behind(behind_s)
 
     def next_wake(self, period_s: float) -> float:
-        """Wall-clock time of the next useful wake-up: an answer arriving or the next batch.
+        """Wall-clock time of the next useful wake-up: output due, an answer arriving.
 
-        Ticks run in batches every ``period_s`` of wall time (their output waits at most that
-        long); an answer the device has made wakes its reader when its last byte arrives, so a
-        command's round trip is not stretched to the batch period.
+        Ticks run in batches, when the device has something for its reader: after the tick of
+        its next planned output (:meth:`SimLink.next_output_s`: a telemetry frame, say), when
+        the bytes on their way to the host have arrived, and at the latest every
+        :data:`MAX_IDLE_S`; but not more often than every ``period_s`` of wall time (a batch's
+        output waits at most that long). An answer the device has made wakes its reader when its
+        last byte arrives, so a command's round trip is not stretched to the batch period; host
+        bytes wake the reader in any case, which runs the device up to them first.
         """
         now = self.clock()
         link = self.link
         due = self.wall_time(link.now_s)
         if due <= now - period_s:
             return now  # behind: no sleep
-        wake = max(now + period_s, due)
+        wanted = now + MAX_IDLE_S
+        output = link.next_output_s()
+        if output is not None:
+            wanted = min(wanted, self.wall_time(output + link.tick_s))  # once its tick has run
+        arrival = link.to_host.last_arrival_s()
+        if arrival is not None:
+            wanted = min(wanted, self.wall_time(arrival))
+        wake = max(now + period_s, due, wanted)
         answer = link.answer_due_s
         if answer is not None:
             wake = min(wake, self.wall_time(answer))

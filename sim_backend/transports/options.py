@@ -30,7 +30,7 @@ from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig
-from sim_backend.device.native_device import virtual_device
+from sim_backend.device.native_device import native_wanted, virtual_device
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
@@ -135,8 +135,8 @@ class SimOptions:
             rx_drain_ms=self.faults.rx_drain_ms,
             measure_loop=measure_loop,
         )
-        model = self.model
-        return lambda: virtual_device(model, config)
+        model, native = self.model, native_wanted()  # one choice for every boot of the port
+        return lambda: virtual_device(model, config, native)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""

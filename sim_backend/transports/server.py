@@ -100,7 +100,7 @@ class SimServer:
         *,
         tcp: tuple[str, int] | None = None,
         token: str | None = None,
-        period_s: float = 0.002,
+        period_s: float = 0.01,
         clock: Callable[[], float] = time.monotonic,
         on_notice: Callable[[str], None] | None = None,
     ) -> None:
@@ -164,6 +164,9 @@ class SimServer:
         fine_timer_slack()
         driver.start()
         self._notice_mark = (self.clock(), link.now_s)
+        fixed = [self._stop_r, self._master]
+        if self._listener is not None:
+            fixed.append(self._listener.fileno())
         while True:
             if link.answer_due_s is not None:
                 self._send_arrived()  # an answer that is due goes out before the ticks run
@@ -171,12 +174,14 @@ class SimServer:
             if link.disconnected:
                 return "disconnected"
             self._send_arrived()
-            rlist = [self._stop_r, self._master]
-            if self._listener is not None:
-                rlist.append(self._listener.fileno())
-            clients = [] if self._tcp is None else self._tcp.all()
-            rlist += [ep.fd for ep in clients]
-            wlist = [ep.fd for ep in self._endpoints() if ep.pending]
+            if self._tcp is None:
+                clients: list[_Endpoint] = []
+                rlist = fixed
+                wlist = [self._master] if self._pty.pending else []
+            else:
+                clients = self._tcp.all()
+                rlist = fixed + [ep.fd for ep in clients]
+                wlist = [ep.fd for ep in self._endpoints() if ep.pending]
             now = self.clock()
             wake = driver.next_wake(self.period_s)
             answer = link.answer_due_s
@@ -204,7 +209,15 @@ class SimServer:
 
     def _send_arrived(self) -> None:
         """Pass on what has reached the host by now; drop a client that has gone."""
-        out = self.link.host_take(self.driver.link_time(self.clock()))
+        link = self.link
+        first = link.next_host_arrival_s()
+        now = self.driver.link_time(self.clock())
+        if (first is None or first > now) and link.answer_due_s is None:
+            if self._tcp is None and not self._pty.pending:
+                return  # nothing arrived, nothing waiting
+            out = b""
+        else:
+            out = link.host_take(now)
         for ep in self._endpoints():
             if out:
                 ep.queue(out)
@@ -219,6 +232,7 @@ class SimServer:
 
     def _host_bytes(self, data: bytes) -> None:
         if data:
+            self.driver.run()  # the device is up to now (it may have slept) before they set off
             self.link.host_write(data, at_s=self.driver.input_s(self.clock()))
 
     def _read_pty(self) -> None:

@@ -3,9 +3,11 @@
 A backend is a context manager (``start``) that yields a :class:`Backend`: something that opens a
 fresh port to the device and says how time passes there. To add one (the firmware in simavr, a
 real board), write a function like :func:`sim_pty` and add it to :data:`BACKENDS`; the whole
-suite then runs against it. ``firmware`` is the real sketch in simavr
-(docs/firmware-in-the-loop.md). ``ECCBRIDGE_CONFORMANCE_BACKENDS`` (comma-separated names) picks
-which run; ``ECCBRIDGE_CONFORMANCE_PORT=/dev/ttyACM0`` adds a real board on that port.
+suite then runs against it. ``sim-lockstep`` is the virtual device (the sketch's C++ built
+natively where g++ is, else the Python port of the firmware), ``sim-python`` the Python port
+always, ``firmware`` the real sketch in simavr (docs/firmware-in-the-loop.md).
+``ECCBRIDGE_CONFORMANCE_BACKENDS`` (comma-separated names) picks which run;
+``ECCBRIDGE_CONFORMANCE_PORT=/dev/ttyACM0`` adds a real board on that port.
 """
 
 from __future__ import annotations
@@ -56,6 +58,26 @@ def sim_lockstep() -> Iterator[Backend]:
         return serial.serial_for_url("sim://?lockstep=1", timeout=0.1)
 
     yield Backend("sim-lockstep", open_port, lambda port: port.link.now_s, False, True)
+
+
+@contextlib.contextmanager
+def sim_python() -> Iterator[Backend]:
+    """``sim-lockstep`` with the Python port of the firmware (``ECCBRIDGE_DEVICE_NATIVE=0``), the
+    reference the native device (the sketch's C++, ``sim-lockstep``'s) is checked against."""
+    import sim_backend.transports  # noqa: F401  (registers sim://)
+
+    def open_port() -> Any:
+        before = os.environ.get("ECCBRIDGE_DEVICE_NATIVE")
+        os.environ["ECCBRIDGE_DEVICE_NATIVE"] = "0"
+        try:
+            return serial.serial_for_url("sim://?lockstep=1", timeout=0.1)
+        finally:
+            if before is None:
+                del os.environ["ECCBRIDGE_DEVICE_NATIVE"]
+            else:
+                os.environ["ECCBRIDGE_DEVICE_NATIVE"] = before
+
+    yield Backend("sim-python", open_port, lambda port: port.link.now_s, False, True)
 
 
 @contextlib.contextmanager
@@ -156,6 +178,7 @@ def firmware() -> Iterator[Backend]:
 
 BACKENDS: dict[str, Callable[[], contextlib.AbstractContextManager[Backend]]] = {
     "sim-lockstep": sim_lockstep,
+    "sim-python": sim_python,
     "sim-pty": sim_pty,
     "port": hardware_port,
     "firmware": firmware,
@@ -172,7 +195,7 @@ def selected() -> list[str]:
         if unknown:
             raise ValueError(f"unknown conformance backends {unknown}; known: {list(BACKENDS)}")
         return names
-    names = ["sim-lockstep", "sim-pty", "firmware"]
+    names = ["sim-lockstep", "sim-python", "sim-pty", "firmware"]
     if os.environ.get("ECCBRIDGE_CONFORMANCE_PORT"):
         names.append("port")
     return names
