@@ -116,10 +116,12 @@ def twins(play: Callable[[Twin], None], **kwargs: Any) -> tuple[Twin, Twin]:
     assert python.received, "the session made no output"
     if python.received != native.received:
         a, b = bytes(python.received), bytes(native.received)
-        i = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), min(len(a), len(b)))
+        diff = (i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y)
+        i = next(diff, min(len(a), len(b)))
+        around = slice(max(0, i - 32), i + 32)
         pytest.fail(
             f"the host's bytes part at byte {i} of {len(a)} (native {len(b)}):\n"
-            f" python {a[max(0, i - 32) : i + 32].hex()}\n native {b[max(0, i - 32) : i + 32].hex()}"
+            f" python {a[around].hex()}\n native {b[around].hex()}"
         )
     assert python.duties == native.duties
     assert python.state() == native.state()

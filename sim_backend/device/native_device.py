@@ -172,9 +172,7 @@ class NativeDevice:
     trace: None = None
     """Never traced (a traced device is the Python port's)."""
 
-    def __init__(
-        self, model: BodyModel | None, config: DeviceConfig, lib: ctypes.CDLL
-    ) -> None:
+    def __init__(self, model: BodyModel | None, config: DeviceConfig, lib: ctypes.CDLL) -> None:
         self.model: BodyModel = model or PlanarModel()
         self.config = config
         self.control_rate_hz = fw.CONTROL_RATE_HZ

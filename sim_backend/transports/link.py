@@ -337,7 +337,9 @@ class SimLink:
         host (an answer or the tick's own output). Returns the ticks run. A device that runs
         batches of ticks (:class:`BatchDevice`) gets them between the arrivals of host bytes.
         """
-        if hasattr(self.device, "run_ticks"):
+        # the class's own method: a wrapper that forwards attributes (the camera's tap) wants
+        # to see every tick, so it is stepped
+        if getattr(type(self.device), "run_ticks", None) is not None:
             return self._advance_batches(n_ticks, until_output)
         device = self.device
         to_device, to_host = self.to_device, self.to_host
