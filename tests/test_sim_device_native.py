@@ -21,13 +21,14 @@ from collections.abc import Callable
 from typing import Any
 
 import pytest
-from test_sim_device_firmware import Session, script
+from test_sim_device_firmware import RIG, Session, script, settings_script
 from toolcheck import require_tool
 
 from eccbridge import protocol as p
 from sim_backend.device import firmware as fw
 from sim_backend.device.body import BodyModel, LineModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.eeprom import Eeprom
 from sim_backend.device.native_device import NativeDevice, library, virtual_device
 from sim_backend.faults import FaultConfig
 from sim_backend.transports.link import SimLink
@@ -51,11 +52,13 @@ class Twin(Session):
         model: BodyModel | None = None,
         baud: int = fw.BAUD,
         per_tick: bool = False,
+        eeprom: Eeprom | None = None,
     ) -> None:
         config = DeviceConfig(baud=baud, rx_drain_ms=faults.rx_drain_ms if faults else 0.0)
+        self.eeprom = eeprom or Eeprom()
 
         def factory() -> VirtualDevice | NativeDevice:
-            dev = virtual_device(model, config, native)
+            dev = virtual_device(model, config, native, self.eeprom)
             assert isinstance(dev, NativeDevice) == native
             return dev
 
@@ -105,12 +108,20 @@ class Twin(Session):
             dev.frames_received,
             dev.estop_latched,
             self.link.now_s,
+            bytes(self.eeprom.data),
+            self.eeprom.writes,
+            dev.sync_led,
+            list(dev.sync_edges),
         )
 
 
-def twins(play: Callable[[Twin], None], **kwargs: Any) -> tuple[Twin, Twin]:
-    """The session on the Python port and on the native device; asserts they agree."""
-    python, native = Twin(False, **kwargs), Twin(True, **kwargs)
+def twins(
+    play: Callable[[Twin], None], eeproms: tuple[Eeprom, Eeprom] | None = None, **kwargs: Any
+) -> tuple[Twin, Twin]:
+    """The session on the Python port and on the native device (each on its own EEPROM, given
+    or blank); asserts they agree."""
+    python = Twin(False, eeprom=eeproms[0] if eeproms else None, **kwargs)
+    native = Twin(True, eeprom=eeproms[1] if eeproms else None, **kwargs)
     play(python)
     play(native)
     assert python.received, "the session made no output"
@@ -242,3 +253,46 @@ def test_the_python_port_is_chosen_without_the_native_device(
     monkeypatch.setenv("ECCBRIDGE_DEVICE_NATIVE", "0")
     assert isinstance(SimOptions().build_link().device, VirtualDevice)
     assert isinstance(virtual_device(config=DeviceConfig(trace=True)), VirtualDevice)
+
+
+@pytest.mark.parametrize("per_tick", [False, True], ids=["batches", "tick-by-tick"])
+@pytest.mark.usefixtures("native")
+def test_settings_and_their_eeprom_agree(per_tick: bool) -> None:
+    python, native = twins(settings_script, per_tick=per_tick)
+    assert count(python, is_event(p.EventCode.SETTINGS_SAVED)) == 3
+    assert python.eeprom.data[0] == 1 and python.eeprom.writes > 40  # the record was stored
+
+    def boot(s: Twin) -> None:  # a new device on the same EEPROM: the rig's settings at boot
+        s.send(p.Hello(p.PROTOCOL_VERSION, p.SCHEMA_HASH))
+        s.send(p.SetSpeed(3, 8.0, 6.0))
+        s.run(400)
+
+    again, _ = twins(boot, eeproms=(python.eeprom, native.eeprom), per_tick=per_tick)
+    hello = next(f.msg for f in again.frames if isinstance(f.msg, p.HelloReply))
+    assert (hello.settings, hello.counts_per_rev) == (0, RIG.counts_per_rev)
+    assert count(again, lambda f: isinstance(f.msg, p.Telemetry)) >= 15  # its boot rate
+
+
+def test_the_eeprom_file_is_saved_after_a_write(native: None, tmp_path: Any) -> None:
+    path = tmp_path / "eeprom.bin"
+    s = Twin(True, eeprom=Eeprom(path))
+    s.raw(b"\0")
+    s.send(RIG)
+    s.run(300)
+    assert path.read_bytes() == bytes(s.eeprom.data) and s.eeprom.data[0] == 1
+
+
+@pytest.mark.usefixtures("native")
+def test_the_sync_output_agrees() -> None:
+    def sync(s: Twin) -> None:
+        s.send(p.SetSync(1, 0x1234))
+        drive(s, 500, ground_truth=1, ms=2000)
+        s.send(p.SetSync(0, 0))
+        s.run(100)
+
+    python, _native = twins(sync)
+    edges = python.state()[-1]
+    assert len(edges) > 10 and edges[0][1] is True
+    truth = [f.msg.sync_led for f in python.frames if isinstance(f.msg, p.GroundTruth)]
+    assert set(truth) == {0, 1}
+    assert count(python, is_event(p.EventCode.SYNC_EDGE)) == len(edges)

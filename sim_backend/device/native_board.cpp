@@ -1,14 +1,17 @@
 // The virtual device's firmware run natively: the sketch's own logic, its loop() and its board.
 //
 // sim_backend/device/native_device.py builds this file with g++ together with the sketch's
-// plain-C++ files (control, profile, motion, report, device, commands, protocol: those that
-// firmware/tests and tests/cpp_sim/device_replay.cpp compile) into a shared library and drives it
+// plain-C++ files (control, profile, motion, report, device, commands, sync, settings and the
+// codec: those that firmware/tests and tests/cpp_sim/device_replay.cpp compile) into a shared
+// library and drives it
 // through ctypes. What the sketch's hardware files do on the board is done here as the Python
 // port's board does it (sim_backend/device/core.py, the reference, which this file mirrors call
 // for call): the UART's receive interrupt with its ESTOP shadow, the 64-byte receive ring of a
 // stalled main loop, the transmit ring whose free space decides whether telemetry goes out, the
-// encoders (counts of the true wheel angles), the motors (8-bit PWM, off while latched), and the
-// simulator's GROUND_TRUTH frame after each telemetry frame.
+// encoders (counts of the true wheel angles, folded with the settings' polarity), the motors
+// (8-bit PWM, reversed as the settings say, off while latched), the sync LED, the EEPROM (the
+// Python Eeprom's bytes, written a byte per 4 ticks as there), and the simulator's GROUND_TRUTH
+// frame after each telemetry frame.
 //
 // Ticks run in batches (vb_run): with the planar model's engine in C bound to the board
 // (vb_bind_engine), a batch runs firmware and physics without returning to Python, until a host
@@ -25,6 +28,7 @@
 #include "native_hooks.h"
 #include "protocol.h"
 #include "report.h"
+#include "settings.h"
 
 extern "C" {
 
@@ -59,16 +63,25 @@ struct VbIo {
     int32_t engine_error;   // the bound engine's error code once it stopped (0 while it runs)
     int32_t truth_wanted;   // the next tick sends telemetry and ground truth
     int32_t truth_error;    // the bound engine could not give the forces for ground truth
-    int32_t alert;          // set with either of the two above (Python clears it)
+    int32_t alert;          // set with either of the two above, a sync edge or an EEPROM write
+                            // (Python clears it)
     int32_t estop_latched;
+    int32_t sync_led;       // the sync LED's level since the start of the last tick
+    uint32_t n_edges;       // its edges since Python last took them: edge_tick[i], edge_level[i]
+    int64_t* edge_tick;     // the tick (since boot) at whose start the edge was
+    uint8_t* edge_level;    // the level after it
+    int32_t eeprom_written; // bytes of the EEPROM changed since Python last looked
+    int32_t eeprom_busy;    // ticks the write in progress keeps the EEPROM busy
 };
 
 }  // extern "C"
 
 namespace {
 
-const uint16_t RX_RING_BYTES = 64;
+const uint16_t RX_RING_BYTES = ECCB_RX_RING;
 const uint32_t PIECES_CAP = 4096;
+const uint32_t EDGES_CAP = 4096;
+const int32_t EEPROM_WRITE_TICKS = 4;  // eeprom.py WRITE_TICKS: 3.4 ms a byte
 const uint32_t OUT_SOFT_CAP = 1u << 16;  // a batch stops beyond this much output
 const double TAU = 2.0 * M_PI;
 const uint8_t ESTOP_COBS_BYTES = PROTO_MIN_RAW + 1;
@@ -103,6 +116,9 @@ struct Board {
     uint8_t rx_ring[RX_RING_BYTES];
     uint16_t rx_n;
     bool ground_truth;
+    int64_t wiring[ECCB_N_WHEELS];  // the encoders' counts of the true angles at the last read
+    uint32_t raw[ECCB_N_WHEELS];    // the raw counts (encoders_read's), wrapping
+    uint8_t* eeprom;                // the EEPROM's bytes (Python's Eeprom.data)
     uint32_t tick_t_us;  // the current tick's time, for GROUND_TRUTH
     double line_t_s;     // the link time whose backlog the ring holds (vb_run)
     uint32_t drained;    // out[0:drained] belongs to pieces already made (vb_run)
@@ -142,7 +158,8 @@ int32_t backlog_now(const Board* b) {
 
 // --------------------------------------------------------------------------- the hardware
 
-void read_raw(const Board* b, int32_t raw[ECCB_N_WHEELS]) {
+// The encoders' counts of the true wheel angles: floor(phi / 2pi * cpr) (core.py _wiring).
+void wiring(const Board* b, int64_t out[ECCB_N_WHEELS]) {
     double phi[2];
     if (b->bound) {
         const double* y = (const double*)(b->engine.run + b->engine.off_y);
@@ -153,25 +170,33 @@ void read_raw(const Board* b, int32_t raw[ECCB_N_WHEELS]) {
         phi[1] = b->io.phi[1];
     }
     for (int i = 0; i < 2; ++i) {
-        // floor(phi / 2pi * cpr) (core.py _read_raw), wrapped to int32 as the decoder's register
         const double c = floor(phi[i] / TAU * (double)b->cpr);
-        if (c >= -2147483648.0 && c <= 2147483647.0) {
-            raw[i] = (int32_t)c;
-        } else if (isfinite(c)) {
-            double m = fmod(c, 4294967296.0);
-            if (m < 0.0) {
-                m += 4294967296.0;
-            }
-            raw[i] = (int32_t)(uint32_t)m;
-        } else {
-            raw[i] = 0;
-        }
+        // beyond 2^62 counts (never, in a model that runs) the wheel is taken as still
+        out[i] = fabs(c) < 4.6e18 ? (int64_t)c : b->wiring[i];
     }
 }
 
-double pwm_duty(float d) {
+// encoders_read: the counts since the last read added to the raw counts, subtracted for a wheel
+// whose settings reverse it (firmware/encoders.py Encoders.read).
+void read_raw(Board* b, int32_t raw[ECCB_N_WHEELS]) {
+    int64_t w[ECCB_N_WHEELS];
+    wiring(b, w);
+    const uint8_t* reverse = &b->dev.settings.enc0_reverse;
+    for (int i = 0; i < 2; ++i) {
+        const uint32_t delta = (uint32_t)(uint64_t)(w[i] - b->wiring[i]);
+        b->raw[i] = reverse[i] ? b->raw[i] - delta : b->raw[i] + delta;
+        b->wiring[i] = w[i];
+        raw[i] = (int32_t)b->raw[i];
+    }
+}
+
+// to_pwm (firmware/motors.py motor_duty): the signed fraction of full drive for duty d.
+double pwm_duty(float d, uint8_t reverse) {
     const uint8_t pwm = eccb_pwm8(d);
-    return pwm == 0 ? 0.0 : copysign((double)pwm / 255.0, (double)d);
+    if (pwm == 0) {
+        return 0.0;
+    }
+    return (eccb_lt0(d) != (reverse != 0)) ? -(double)pwm / 255.0 : (double)pwm / 255.0;
 }
 
 void motors_apply(Board* b) {
@@ -180,8 +205,9 @@ void motors_apply(Board* b) {
         b->io.motor_duty[1] = 0.0;
         return;
     }
-    b->io.motor_duty[0] = pwm_duty(b->dev.motion.w[0].duty_out);
-    b->io.motor_duty[1] = pwm_duty(b->dev.motion.w[1].duty_out);
+    const uint8_t* reverse = &b->dev.settings.motor0_reverse;
+    b->io.motor_duty[0] = pwm_duty(b->dev.motion.w[0].duty_out, reverse[0]);
+    b->io.motor_duty[1] = pwm_duty(b->dev.motion.w[1].duty_out, reverse[1]);
 }
 
 // The receive interrupt: an ESTOP frame cuts the motors at its delimiter, whatever the ring does.
@@ -282,7 +308,7 @@ void send_ground_truth(Board* b) {
     m.phi0_rad = (float)v[9];
     m.phi1_rad = (float)v[10];
     m.contact = (uint8_t)contact;
-    m.reserved = 0;
+    m.sync_led = b->dev.sync.pin;
     m.reserved2 = 0;
     // The telemetry frame took tx_seq (the Reporter counts it when this write returns): this frame
     // is the next one, and the Reporter's count moves past it.
@@ -306,6 +332,39 @@ int64_t monotonic_ns() {
     return (int64_t)ts.tv_sec * 1000000000LL + ts.tv_nsec;
 }
 
+// The sketch's first act in a tick: the sync output's level to its pin (core.py _write_sync_led).
+void write_sync_led(Board* b) {
+    VbIo& io = b->io;
+    const int32_t level = b->dev.sync.out != 0 ? 1 : 0;
+    if (level != io.sync_led) {
+        io.sync_led = level;
+        if (io.n_edges < EDGES_CAP) {
+            io.edge_tick[io.n_edges] = (int64_t)io.ticks;
+            io.edge_level[io.n_edges] = (uint8_t)level;
+            ++io.n_edges;
+            io.alert = 1;
+        }
+    }
+}
+
+// storage_service, then the EEPROM's tick (firmware/storage.py, eeprom.py Eeprom.tick).
+void storage_service(Board* b, uint32_t t_us) {
+    VbIo& io = b->io;
+    if (b->dev.settings_out.busy() && io.eeprom_busy == 0) {
+        uint8_t addr;
+        uint8_t value;
+        if (device_settings_write(&b->dev, t_us, &addr, &value) && b->eeprom[addr] != value) {
+            b->eeprom[addr] = value;  // eeprom_update_byte: only a changed byte is written
+            io.eeprom_busy = EEPROM_WRITE_TICKS;
+            ++io.eeprom_written;
+            io.alert = 1;
+        }
+    }
+    if (io.eeprom_busy != 0) {
+        --io.eeprom_busy;
+    }
+}
+
 // One tick of loop() (core.py VirtualDevice.step), the physics of a bound engine after it.
 void tick(Board* b) {
     VbIo& io = b->io;
@@ -318,6 +377,7 @@ void tick(Board* b) {
     link.rx_overflows = (uint16_t)io.rx_overflows;
     int32_t raw[ECCB_N_WHEELS];
     read_raw(b, raw);
+    write_sync_led(b);
     device_tick(d, t_us, raw, link);
     motors_apply(b);
     if (b->measure) {
@@ -331,6 +391,7 @@ void tick(Board* b) {
         parse(b, data, n);
     }
     device_service_estop(d, t_us);
+    storage_service(b, t_us);
     if (d->out.events.count != 0) {
         d->out.flush_events();
     }
@@ -429,6 +490,8 @@ void* vb_new(const VbConfig* cfg) {
     b->io.out = (uint8_t*)malloc(b->out_cap);
     b->io.piece_tick = (int64_t*)malloc(PIECES_CAP * sizeof(int64_t));
     b->io.piece_end = (uint32_t*)malloc(PIECES_CAP * sizeof(uint32_t));
+    b->io.edge_tick = (int64_t*)malloc(EDGES_CAP * sizeof(int64_t));
+    b->io.edge_level = (uint8_t*)malloc(EDGES_CAP);
     b->io.tick_s = 1.0 / ECCB_CONTROL_RATE_HZ;
     b->io.tx_free_s = -INFINITY;
     b->io.byte_s = 10.0 / cfg->baud;
@@ -442,6 +505,8 @@ void vb_free(void* p) {
         free(b->io.out);
         free(b->io.piece_tick);
         free(b->io.piece_end);
+        free(b->io.edge_tick);
+        free(b->io.edge_level);
         free(b);
     }
 }
@@ -466,13 +531,21 @@ void vb_bind_engine(void* p, EngineAdvance advance, EngineForces forces, void* r
     b->bound = true;
 }
 
-// setup(): encoders read, device_init, EVENT(BOOT) queued and sent.
-void vb_boot(void* p) {
+// setup(): encoders read (no polarity yet), the EEPROM's settings read, device_init, EVENT(BOOT)
+// queued and sent. `eeprom` is the EEPROM's bytes, kept by Python (written in place).
+void vb_boot(void* p, uint8_t* eeprom) {
     Board* b = (Board*)p;
     g_b = b;
+    b->eeprom = eeprom;
+    int64_t w[ECCB_N_WHEELS];
+    wiring(b, w);
+    for (int i = 0; i < 2; ++i) {  // encoders_init: the raw counts start where the wiring's are
+        b->wiring[i] = w[i];
+        b->raw[i] = (uint32_t)(uint64_t)w[i];
+    }
     int32_t raw[ECCB_N_WHEELS];
     read_raw(b, raw);
-    device_init(&b->dev, 0, raw, b->boot_cause);
+    device_init(&b->dev, 0, raw, b->boot_cause, eeprom);
     b->dec.reset();
     device_boot_event(&b->dev, 0);
     b->dev.out.flush_events();
@@ -548,7 +621,8 @@ int vb_run(void* p, int n) {
                 break;
             }
         }
-        if (io.engine_error != was_error || io.truth_error || io.out_len > OUT_SOFT_CAP) {
+        if (io.engine_error != was_error || io.truth_error || io.out_len > OUT_SOFT_CAP ||
+            io.n_edges >= EDGES_CAP) {
             break;
         }
     }

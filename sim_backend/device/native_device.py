@@ -2,9 +2,10 @@
 
 :class:`NativeDevice` is :class:`~.core.VirtualDevice` with the firmware's logic not ported but
 compiled: the sketch's plain-C++ files (``control``, ``profile``, ``motion``, ``report``,
-``device``, ``commands``, ``protocol``, exactly those the firmware's unit tests and the replay
-test compile) and ``native_board.cpp``, the sketch's ``loop()`` and the virtual board around it
-(the receive interrupt's ESTOP, the receive and transmit rings, encoders, motors, ground truth),
+``device``, ``commands``, ``sync``, ``settings`` and the codec, exactly those the firmware's unit
+tests and the replay test compile) and ``native_board.cpp``, the sketch's ``loop()`` and the
+virtual board around it (the receive interrupt's ESTOP, the receive and transmit rings, encoders
+and motors with the settings' polarities, the sync LED, the EEPROM, ground truth),
 built with g++ into a shared library in the cache of :mod:`sim_backend.native` (keyed on every
 source and header) and driven through ctypes. With the planar model's engine in C
 (:mod:`sim_backend.model.planar_native`) the engine is bound to the board, so that a batch of
@@ -25,6 +26,7 @@ import logging
 import os
 import shutil
 import weakref
+from collections import deque
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -36,7 +38,15 @@ from sim_backend.native import NativeBuildError, build_library
 
 from . import firmware as fw
 from .body import CONTACT_OF_PLANAR, BodyModel, PlanarBody, PlanarModel
-from .core import CAPABILITIES, GROUND_TRUTH_FRAME_BYTES, DeviceConfig, VirtualDevice
+from .core import (
+    CAPABILITIES,
+    GROUND_TRUTH_FRAME_BYTES,
+    SYNC_EDGES_KEPT,
+    DeviceConfig,
+    VirtualDevice,
+)
+from .eeprom import SIZE as EEPROM_BYTES
+from .eeprom import Eeprom
 
 if TYPE_CHECKING:
     from sim_backend.transports.link import Wire
@@ -46,7 +56,10 @@ log = logging.getLogger(__name__)
 HERE = Path(__file__).parent
 SKETCH = HERE.parents[1] / "firmware" / "arduino" / "eccbridge"
 """The sketch's sources (a checkout's; an installed package has none and runs the Python port)."""
-LOGIC = ("control", "profile", "motion", "report", "device", "commands", "protocol")
+LOGIC = (
+    "control", "profile", "motion", "report", "device", "commands", "sync", "settings",
+    "protocol", "protocol_messages",
+)  # fmt: skip
 """The sketch's plain-C++ files: those the firmware's unit tests and the replay test compile."""
 BOARD = HERE / "native_board.cpp"
 HOOKS = HERE / "native_hooks.h"
@@ -67,6 +80,7 @@ _D, _I32, _I64, _U32, _U64 = (
 )  # fmt: skip
 _PTR = ctypes.c_void_p
 PIECES_CAP = 4096
+EDGES_CAP = 4096
 
 
 class VbConfig(ctypes.Structure):
@@ -90,6 +104,8 @@ class VbIo(ctypes.Structure):
         ("frames_received", _U64), ("out", _PTR), ("out_len", _U32), ("n_pieces", _U32),
         ("piece_tick", _PTR), ("piece_end", _PTR), ("engine_error", _I32),
         ("truth_wanted", _I32), ("truth_error", _I32), ("alert", _I32), ("estop_latched", _I32),
+        ("sync_led", _I32), ("n_edges", _U32), ("edge_tick", _PTR), ("edge_level", _PTR),
+        ("eeprom_written", _I32), ("eeprom_busy", _I32),
     ]  # fmt: skip
 
 
@@ -128,9 +144,10 @@ def library() -> ctypes.CDLL | None:
     lib.vb_io.restype = _PTR
     lib.vb_bind_engine.argtypes = [_PTR, _PTR, _PTR, _PTR, _PTR, _PTR]
     lib.vb_bind_engine.restype = None
-    for name in ("vb_boot", "vb_fell_behind"):
-        getattr(lib, name).argtypes = [_PTR]
-        getattr(lib, name).restype = None
+    lib.vb_boot.argtypes = [_PTR, _PTR]
+    lib.vb_boot.restype = None
+    lib.vb_fell_behind.argtypes = [_PTR]
+    lib.vb_fell_behind.restype = None
     lib.vb_feed.argtypes = [_PTR, ctypes.c_char_p, ctypes.c_size_t]
     lib.vb_feed.restype = None
     lib.vb_run.argtypes = [_PTR, ctypes.c_int]
@@ -151,15 +168,18 @@ def native_wanted() -> bool:
 
 
 def virtual_device(
-    model: BodyModel | None = None, config: DeviceConfig | None = None, native: bool = True
+    model: BodyModel | None = None,
+    config: DeviceConfig | None = None,
+    native: bool = True,
+    eeprom: Eeprom | None = None,
 ) -> VirtualDevice | NativeDevice:
-    """A virtual device: the native one where it builds and ``native`` asks for it, else (or
-    traced) the Python port."""
+    """A virtual device on ``eeprom``: the native one where it builds and ``native`` asks for it,
+    else (or traced) the Python port."""
     cfg = config or DeviceConfig()
     lib = library() if native and not cfg.trace else None
     if lib is None:
-        return VirtualDevice(model, cfg)
-    return NativeDevice(model, cfg, lib)
+        return VirtualDevice(model, cfg, eeprom)
+    return NativeDevice(model, cfg, lib, eeprom)
 
 
 class NativeDevice:
@@ -172,9 +192,22 @@ class NativeDevice:
     trace: None = None
     """Never traced (a traced device is the Python port's)."""
 
-    def __init__(self, model: BodyModel | None, config: DeviceConfig, lib: ctypes.CDLL) -> None:
+    def __init__(
+        self,
+        model: BodyModel | None,
+        config: DeviceConfig,
+        lib: ctypes.CDLL,
+        eeprom: Eeprom | None = None,
+    ) -> None:
         self.model: BodyModel = model or PlanarModel()
         self.config = config
+        self.eeprom = eeprom or Eeprom()
+        """The board's EEPROM (:mod:`.eeprom`): the board writes its bytes in place."""
+        self.eeprom.power_on()
+        self._eeprom_bytes = (ctypes.c_uint8 * EEPROM_BYTES).from_buffer(self.eeprom.data)
+        self._eeprom_unsaved = False
+        self.sync_edges: deque[tuple[float, bool]] = deque(maxlen=SYNC_EDGES_KEPT)
+        """The sync LED's latest edges, oldest first: (device time in s, level after the edge)."""
         self.control_rate_hz = fw.CONTROL_RATE_HZ
         self._dt = 1.0 / self.control_rate_hz
         self.body = self.model.build()
@@ -209,7 +242,9 @@ class NativeDevice:
         self._engine = self._bind(self.body)
         if self._engine is None:
             io.phi[0], io.phi[1] = self.body.wheel_angles
-        lib.vb_boot(board)
+        self._edge_tick = (_I64 * EDGES_CAP).from_address(io.edge_tick)
+        self._edge_level = (ctypes.c_uint8 * EDGES_CAP).from_address(io.edge_level)
+        lib.vb_boot(board, ctypes.addressof(self._eeprom_bytes))
 
     def _bind(self, body: object) -> planar_native.NativeEngine | None:
         """Bind the planar model's C engine to the board (None: a body Python advances)."""
@@ -277,6 +312,11 @@ class NativeDevice:
     def tx_ring_bytes(self) -> int:
         """The transmit ring's size."""
         return self.config.tx_ring_bytes
+
+    @property
+    def sync_led(self) -> bool:
+        """The sync LED (docs/protocol.md 3.1) now: its level since the start of the last tick."""
+        return bool(self._io.sync_led)
 
     @property
     def estop_latched(self) -> bool:
@@ -350,11 +390,9 @@ class NativeDevice:
         if engine is not None:
             ran: int = self._run(self._board, n)
             if io.alert:
-                io.alert = 0
-                if io.engine_error and self.body.model_error is None:
-                    self.body.stop(planar_native.error_message(engine.run))
-                if io.truth_error:
-                    raise ModelError(planar_native.error_message(engine.run))
+                self._alerted()
+            if self._eeprom_unsaved and not io.eeprom_busy:
+                self._eeprom_saved()
             return ran
         body, run, board, dt = self.body, self._run, self._board, self._dt
         pieces = io.n_pieces
@@ -371,7 +409,36 @@ class NativeDevice:
             ran += 1
             if (io.stop_on_output and io.n_pieces != pieces) or io.n_pieces >= PIECES_CAP - 1:
                 break
+        if io.alert:
+            self._alerted()
+        if self._eeprom_unsaved and not io.eeprom_busy:
+            self._eeprom_saved()
         return ran
+
+    def _alerted(self) -> None:
+        """What the board flagged in the last ticks: sync edges, EEPROM writes, the engine."""
+        io = self._io
+        io.alert = 0
+        if io.n_edges:
+            dt, ticks, levels = self._dt, self._edge_tick, self._edge_level
+            self.sync_edges.extend((ticks[i] * dt, bool(levels[i])) for i in range(io.n_edges))
+            io.n_edges = 0
+        if io.eeprom_written:
+            self.eeprom.writes += io.eeprom_written
+            self.eeprom.mark_changed()
+            self._eeprom_unsaved = True
+            io.eeprom_written = 0
+        engine = self._engine
+        if engine is not None:
+            if io.engine_error and self.body.model_error is None:
+                self.body.stop(planar_native.error_message(engine.run))
+            if io.truth_error:
+                raise ModelError(planar_native.error_message(engine.run))
+
+    def _eeprom_saved(self) -> None:
+        """The write has finished: the EEPROM's file is brought up to date, as Eeprom.tick does."""
+        self._eeprom_unsaved = False
+        self.eeprom.save()
 
     def ticks_to_output(self) -> int | None:
         """Ticks from the next one until one that sends something, as far as the firmware

@@ -61,7 +61,7 @@ def test_handshake_fields(client: RawClient, backend: Backend) -> None:
     assert r.max_telemetry_hz == min(r.control_rate_hz, r.baud * 8 // 5600)
     assert r.watchdog_ms == 500
     assert r.board in (p.Board.UNO, p.Board.MEGA2560, p.Board.VIRTUAL)
-    assert r.capabilities & ~0x3F == 0
+    assert r.capabilities & ~sum(p.Capability) == 0
     assert (r.board == p.Board.VIRTUAL) == backend.virtual
 
 
@@ -356,7 +356,9 @@ def test_telemetry_reports_commanded_state(client: RawClient) -> None:
 
 def test_reset_encoders_zeroes_the_counts(client: RawClient) -> None:
     telemetry_on(client, 20)
-    client.ack(p.SetDuty(3, 1.0, 1.0))
+    # Not both at full drive: that lifts the planar body off its feet, its model stops, and
+    # a device shared with later tests would move no more.
+    client.ack(p.SetDuty(3, 0.8, 1.0))
     client.messages(p.Telemetry, 2.0, 10)  # half a second of turning
     client.ack(p.Stop())
     recent: list[p.Telemetry] = []
