@@ -19,8 +19,9 @@ firmware (``ECCBRIDGE_DEVICE_NATIVE=0``), as ratios:
    second, the upper bound of any speed-up; goal >= 40x real time;
 3. **sustained speed-up** (native device): the real-time server at rising ``--speed`` until it
    falls behind (the driver's worst lag over 20 ms of wall time, device time short of speed x
-   wall by more than 2 %, device time slipped, or a telemetry frame lost on the way to the host);
-   the highest speed it held.
+   wall by more than 2 %, device time slipped, or a telemetry frame lost on the way to the host,
+   whose reader is one Python process decoding every frame); the highest speed it held in one of
+   two tries.
 
 A run in which the planar model stops (it cannot follow every gait) is said so, since a stopped
 model costs nothing.
@@ -300,13 +301,18 @@ def main() -> None:
           f" {'lost':>5}")  # fmt: skip
     with backend("native"):
         while speed <= 0.9 * bound * 2:
-            r = real_time(speed, secs / 2)
-            mark = "held" if r.held else "fell behind"
-            print(
-                f"{f'x{speed:g}':<18} {100 * r.share:7.1f} {1000 * r.max_lag_s:7.2f} "
-                f"{r.device_s / r.wall_s:8.2f} {r.telemetry:6d} {r.tel_lost:5d}  {mark}"
-            )
-            if not r.held:
+            held = False
+            for _attempt in range(2):  # a second try: one stall of a shared machine is no verdict
+                r = real_time(speed, secs / 2)
+                held = r.held
+                mark = "held" if held else "fell behind"
+                print(
+                    f"{f'x{speed:g}':<18} {100 * r.share:7.1f} {1000 * r.max_lag_s:7.2f} "
+                    f"{r.device_s / r.wall_s:8.2f} {r.telemetry:6d} {r.tel_lost:5d}  {mark}"
+                )
+                if held:
+                    break
+            if not held:
                 break
             best = speed
             speed *= 1.5 if speed >= 8 else 2.0

@@ -22,6 +22,7 @@ same bytes, the two send the same bytes and apply the same duties
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 import os
 import shutil
@@ -109,16 +110,9 @@ class VbIo(ctypes.Structure):
     ]  # fmt: skip
 
 
-_lib: ctypes.CDLL | None = None
-_tried = False
-
-
+@functools.cache
 def library() -> ctypes.CDLL | None:
     """The built library, or None when it cannot be had (the reason is logged once)."""
-    global _lib, _tried
-    if _tried:
-        return _lib
-    _tried = True
     sources = [SKETCH / f"{name}.cpp" for name in LOGIC]
     missing = [] if shutil.which("g++") else ["g++"]
     missing += [f"the sketch's {s}" for s in sources if not s.is_file()]
@@ -158,7 +152,6 @@ def library() -> ctypes.CDLL | None:
     lib.vb_wheel_mode.restype = ctypes.c_int
     lib.vb_duty_out.argtypes = [_PTR, ctypes.c_int]
     lib.vb_duty_out.restype = ctypes.c_float
-    _lib = lib
     return lib
 
 
