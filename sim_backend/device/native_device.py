@@ -37,15 +37,10 @@ from sim_backend.model.errors import ModelError
 from sim_backend.model.planar_constants import PlanarMode
 from sim_backend.native import NativeBuildError, build_library
 
+from . import core
 from . import firmware as fw
 from .body import CONTACT_OF_PLANAR, BodyModel, PlanarBody, PlanarModel
-from .core import (
-    CAPABILITIES,
-    GROUND_TRUTH_FRAME_BYTES,
-    SYNC_EDGES_KEPT,
-    DeviceConfig,
-    VirtualDevice,
-)
+from .core import GROUND_TRUTH_FRAME_BYTES, SYNC_EDGES_KEPT, DeviceConfig, VirtualDevice
 from .eeprom import SIZE as EEPROM_BYTES
 from .eeprom import Eeprom
 
@@ -211,7 +206,7 @@ class NativeDevice:
         both = fw.TELEMETRY_WIRE_BYTES + GROUND_TRUTH_FRAME_BYTES
         cfg = VbConfig(
             baud=config.baud,
-            capabilities=int(CAPABILITIES),
+            capabilities=int(core.CAPABILITIES),  # read now, as VirtualDevice does
             rx_drain_ticks=(
                 max(1, round(config.rx_drain_ms / 1000.0 * self.control_rate_hz))
                 if config.rx_drain_ms > 0
