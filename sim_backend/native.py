@@ -99,10 +99,16 @@ def included_files(source: Path, command: Sequence[str]) -> list[Path]:
     return sorted(d for d in deps if d.is_file())
 
 
-def build_key(source: Path, command: Sequence[str], extra: bytes = b"") -> str:
-    """The cache key: source, included headers, command and ``extra``, hashed."""
+def build_key(
+    source: Path,
+    command: Sequence[str],
+    extra: bytes = b"",
+    inputs: Sequence[Path] | None = None,
+) -> str:
+    """The cache key: source, included headers (or the caller's list of every other input,
+    which spares a ``gcc -M`` run), command and ``extra``, hashed."""
     h = hashlib.sha256(source.read_bytes())
-    for header in included_files(source, command):
+    for header in included_files(source, command) if inputs is None else inputs:
         h.update(str(header).encode() + b"\0" + header.read_bytes())
     h.update(" ".join(command).encode())
     h.update(b"\0" + extra)
@@ -117,19 +123,21 @@ def build_library(
     missing: Sequence[str] = (),
     *,
     key_extra: bytes = b"",
+    inputs: Sequence[Path] | None = None,
 ) -> Path:
     """The built library for ``source``; ``command`` is gcc's, with ``{out}`` for the output.
 
     ``missing`` names tools the caller found absent: then a clear :class:`NativeBuildError`
     (``what`` says which library) instead of a compiler's message. ``key_extra`` goes into the
-    cache key (a library's version the build links against).
+    cache key (a library's version the build links against); ``inputs``, every file the build
+    reads besides ``source`` (else found with ``gcc -M``, half a second for a large build).
     """
     if missing:
         raise NativeBuildError(f"cannot build {what}: missing " + ", ".join(missing))
     directory = cache_dir()
     directory.mkdir(mode=0o700, parents=True, exist_ok=True)
     check_private(directory)
-    target = directory / f"{stem}-{build_key(source, command, key_extra)}.so"
+    target = directory / f"{stem}-{build_key(source, command, key_extra, inputs)}.so"
     record = target.with_name(target.name + ".sha256")
     if target.is_file() and record.is_file():
         if digest(target) == record.read_text(encoding="ascii").strip():

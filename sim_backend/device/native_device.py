@@ -116,7 +116,11 @@ def library() -> ctypes.CDLL | None:
         "-o", "{out}", str(BOARD), *map(str, sources), "-lm",
     ]  # fmt: skip
     try:
-        path = build_library(BOARD, "eccbridge-device", command, "the native device", missing)
+        # every input named (the sketch's sources and headers, the hooks): no gcc -M at start-up
+        inputs = [*sorted(SKETCH.glob("*.h")), *sources, HOOKS]
+        path = build_library(
+            BOARD, "eccbridge-device", command, "the native device", missing, inputs=inputs
+        )
         lib = ctypes.CDLL(str(path))
     except (NativeBuildError, OSError) as exc:
         log.info("virtual device: running the Python port of the firmware (%s)", exc)
