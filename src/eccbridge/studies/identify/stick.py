@@ -1,0 +1,101 @@
+"""Where the case is still, seen in a noisy position: the first guess of the stick phases.
+
+The position noise is measured from the data itself, by the second differences: a smooth motion
+sampled every few milliseconds has second differences of micrometres, white noise of standard
+deviation s has ``sqrt(6)*s``; the median of their absolute values (robust against the few large
+ones at the starts and ends of slides) gives a first s, and their mean square over the still
+intervals found with it the final one. A row is "still" when the straight line fitted
+to the positions in a short window around it has a slope within three of its standard errors of
+zero; still runs are then shrunk by a margin on both ends, because a slide starts from v = 0 and
+looks still for its first milliseconds. The fit replaces these guesses by the model's own stick
+phases once it has a model (:mod:`.linefit`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .rundata import FloatArray
+
+WINDOW_S = 0.04
+MARGIN_S = 0.03
+MIN_STILL_S = 0.05
+
+
+def position_noise_m(x: FloatArray) -> float:
+    """Standard deviation of the white noise on a sampled smooth position (second differences)."""
+    if x.size < 5:
+        return math.nan
+    d2 = x[2:] - 2.0 * x[1:-1] + x[:-2]
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return mad / 0.6744897501960817 / math.sqrt(6.0)
+
+
+def still_noise_m(
+    t: FloatArray, x: FloatArray, intervals: list[tuple[float, float]], fallback: float
+) -> float:
+    """The noise measured where the body is still (no motion in the second differences).
+
+    At a low sampling rate the second differences of a moving body are no longer small
+    against the noise (3 m/s^2 at 100 Hz gives 0.3 mm), so the still intervals give the
+    cleaner estimate; ``fallback`` if they hold fewer than 50 samples.
+    """
+    parts = []
+    for a, b in intervals:
+        m = (t >= a) & (t <= b)
+        if np.count_nonzero(m) >= 5:
+            xs = x[m]
+            parts.append(xs[2:] - 2.0 * xs[1:-1] + xs[:-2])
+    d2 = np.concatenate(parts) if parts else np.zeros(0)
+    if d2.size < 50:
+        return fallback
+    return float(np.sqrt(np.mean(d2 * d2) / 6.0))
+
+
+def still_runs(
+    t: FloatArray,
+    x: FloatArray,
+    sigma_m: float,
+    *,
+    window_s: float = WINDOW_S,
+    margin_s: float = MARGIN_S,
+    min_still_s: float = MIN_STILL_S,
+) -> list[tuple[float, float]]:
+    """Time intervals ``(t_from, t_to)`` in which the position stays still within its noise."""
+    n = t.size
+    if n < 3:
+        return []
+    half = max(2, round(0.5 * window_s / max(float(np.median(np.diff(t))), 1e-9)))
+    # local slope by least squares over [i-half, i+half] via running sums
+    c = np.concatenate(([0.0], np.cumsum(t)))
+    cx = np.concatenate(([0.0], np.cumsum(x)))
+    ctt = np.concatenate(([0.0], np.cumsum(t * t)))
+    ctx = np.concatenate(([0.0], np.cumsum(t * x)))
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    m = (hi - lo).astype(np.float64)
+    st, sx = c[hi] - c[lo], cx[hi] - cx[lo]
+    stt, stx = ctt[hi] - ctt[lo], ctx[hi] - ctx[lo]
+    var_t = stt - st * st / m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = (stx - st * sx / m) / var_t
+        se = sigma_m / np.sqrt(var_t)
+    still = np.abs(slope) <= 3.0 * np.maximum(se, 1e-12)
+    runs: list[tuple[float, float]] = []
+    i = 0
+    while i < n:
+        if not still[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and still[j]:
+            j += 1
+        a, b = float(t[i]) + margin_s, float(t[j - 1]) - margin_s
+        if i == 0:
+            a = float(t[0])  # the run starts at rest: no slide to keep away from
+        if b - a >= min_still_s:
+            runs.append((a, b))
+        i = j
+    return runs
