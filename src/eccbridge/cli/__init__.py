@@ -24,6 +24,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "goto": ("goto", "Drive the body to a target displacement and stop there."),
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
+    "fit": ("fit", "Fit mu, M0, k (or planar parameters) to a recorded run, with intervals."),
+    "compare": ("compare", "Compare the model with a recorded run: differences and pictures."),
 }
 
 

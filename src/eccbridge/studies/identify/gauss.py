@@ -237,9 +237,12 @@ def gauss_newton(
         if not accepted:
             break
         linear = damping == 0.0 and predicted <= linear_chi2
+        stalled = cost - c_try <= tol_chi2
         g, loc, r, cost = g_try, loc_try, r_try, c_try
         damping = 0.0 if damping <= 1e-3 else damping / 10.0
-        if linear:
+        if linear or stalled:
+            # stalled: the step gained less than the tolerance although the linear model
+            # promised more (a Jacobian from differences of a model with events): done.
             converged = True
             break
     else:
