@@ -83,11 +83,73 @@ def with_pose_noise(src: Path, dst: Path, sigma_m: float, seed: int) -> Path:
     return dst
 
 
-def sample_rig(seed: int) -> TrueRig:
-    """Parameters drawn for one seed: mu in [0.25, 0.55], M0 within 20 %, k within 30 %."""
+def turns_over(rig: TrueRig, duration_s: float = 2.0) -> bool:
+    """Whether the rig's motor turns the eccentric over at full duty (the line model, clamped).
+
+    A motor too weak for it (M0 below about m1*a*g with a large k) only swings the wheel; the
+    case then never slides, and no run can identify mu.
+    """
+    from sim_backend.model.line import LineRig
+    from sim_backend.model.params import Params
+
+    p = Params(mu=5.0, M0_n_m=rig.M0_n_m, k_n_m_s=rig.k_n_m_s)
+    line = LineRig(p)
+    line.advance(duration_s, -1.0)
+    return abs(line.state.phi_rad) > 2.0 * np.pi
+
+
+def sample_rig(seed: int, *, turning: bool = True) -> TrueRig:
+    """Parameters drawn for one seed: mu in [0.25, 0.55], M0 within 20 %, k within 30 %.
+
+    With ``turning`` (the accuracy tests) draws whose motor cannot turn the wheel over are
+    drawn again: mu is not identifiable there (tested on its own).
+    """
     rng = np.random.default_rng(1000 + seed)
-    return TrueRig(
-        mu=float(rng.uniform(0.25, 0.55)),
-        M0_n_m=TABLE3["M0_n_m"] * float(rng.uniform(0.8, 1.2)),
-        k_n_m_s=TABLE3["k_n_m_s"] * float(rng.uniform(0.7, 1.3)),
-    )
+    while True:
+        rig = TrueRig(
+            mu=float(rng.uniform(0.25, 0.55)),
+            M0_n_m=TABLE3["M0_n_m"] * float(rng.uniform(0.8, 1.2)),
+            k_n_m_s=TABLE3["k_n_m_s"] * float(rng.uniform(0.7, 1.3)),
+        )
+        if not turning or turns_over(rig):
+            return rig
+
+
+IDENT_SHORT = "w0=duty:0.5@0.6s+duty:0@0.6s+duty:-1@1.6s+duty:0@0.6s+duty:1@1.6s"
+"""ident-line.toml in half the time (5 s), for the tests."""
+
+
+@dataclass(frozen=True)
+class SeedOutcome:
+    """One seed of the accuracy test: the true rig and what the fit said."""
+
+    seed: int
+    rig: TrueRig
+    estimates: dict[str, tuple[float, float, float, str]]
+    problems: list[str]
+    error: str | None
+
+
+def record_and_fit(seed: int, directory: str, rate_hz: int = 250) -> SeedOutcome:
+    """Record the short identification run for ``seed``, add 0.5 mm pose noise, fit it.
+
+    A seed whose rig cannot make the case slide (a motor too weak to turn the wheel over) is
+    fitted for M0 and k alone; ``error`` then holds the one line the full fit gave.
+    """
+    from eccbridge.errors import UsageError
+    from eccbridge.studies.identify import fit_line, load_run
+    from sim_backend.model.params import Params
+
+    rig = sample_rig(seed)
+    raw = Path(directory) / f"seed{seed}.csv"
+    record(rig, IDENT_SHORT, raw, rate_hz=rate_hz)
+    noisy = with_pose_noise(raw, Path(directory) / f"seed{seed}-noisy.csv", 0.5e-3, seed)
+    run = load_run(noisy)
+    error = None
+    try:
+        res = fit_line(run, Params())
+    except UsageError as exc:
+        error = str(exc)
+        res = fit_line(run, Params(), ("M0_n_m", "k_n_m_s"))
+    est = {e.name: (e.value, e.low, e.high, e.status) for e in res.estimates}
+    return SeedOutcome(seed, rig, est, res.problems, error)

@@ -227,7 +227,8 @@ def gauss_newton(
             g_try = g + dg
             loc_try = _add(loc, dl)
             r_try = problem.residuals(g_try, loc_try)
-            c_try = float(r_try @ r_try)
+            with np.errstate(over="ignore", invalid="ignore"):
+                c_try = float(r_try @ r_try)
             if math.isfinite(c_try) and c_try < cost:
                 accepted = True
                 break

@@ -30,8 +30,8 @@ from .gauss import Block, Problem, Solution, gauss_newton, profile_interval
 from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
-from .stick import position_noise_m, still_noise_m, still_runs
-from .wheel import MotorFit, Phase, WheelConstants, fit_motor
+from .stick import MARGIN_S, position_noise_m, still_noise_m, still_runs
+from .wheel import MotorFit, Phase, WheelConstants, fit_motor, quantised_residual, slow_readings
 
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
 MODEL_RATE_HZ = 125.0
@@ -45,6 +45,8 @@ TURN_LIMIT_RAD = math.radians(1.0)
 MIN_TRAVEL_NOISE = 10.0
 """mu needs the body to travel at least this many position-noise levels (and 1 mm)."""
 MIN_TRAVEL_M = 0.001
+HOPELESS_RMS = 20.0
+"""Stick-phase residuals this many times the noise: the run is not one of this model at all."""
 MAX_REL_WIDTH = 0.5
 """An interval wider than this fraction of its value is reported as not identified."""
 MU_GRID = (0.05, 1.5, 16)
@@ -52,6 +54,9 @@ MU_GRID = (0.05, 1.5, 16)
 MU_SEARCH_TOL = 2e-3
 SEARCH_SEGMENTS = 4
 """The first search for mu uses only the segments in which the body travelled farthest."""
+MERGE_FIRST_M_S = 0.005
+MERGE_FITTED_M_S = 0.0005
+"""A rest is dropped where the model arrives faster than this (first guess / fitted model)."""
 MAX_SEGMENT_S = 0.8
 MIN_PIECE_S = 0.25
 MOVING_V_M_S = 0.005
@@ -126,7 +131,12 @@ def wheel_constants(params: Params) -> WheelConstants:
 def stick_phases(
     run: RunData, schedule: DutySchedule, intervals: Sequence[tuple[float, float]]
 ) -> list[Phase]:
-    """Row ranges of the still intervals, with the rows around each duty change cut out."""
+    """Row ranges of the still intervals, cut at each duty change.
+
+    The rows where the change may have happened are left out, and so are the first
+    :data:`~.stick.MARGIN_S` after it: a step of the duty can start a slide at once, whose
+    first milliseconds the position cannot tell from rest.
+    """
     t = run.t_s
     out = []
     for a, b in intervals:
@@ -136,8 +146,8 @@ def stick_phases(
         for c in schedule.changes:
             if c.candidates_s[-1] > t[i0] and c.candidates_s[0] <= t[max(i0, i1 - 1)]:
                 lo = int(np.searchsorted(t, c.candidates_s[0], side="left"))
-                hi = int(np.searchsorted(t, c.candidates_s[-1], side="left"))
-                cuts += [lo, hi]
+                hi = int(np.searchsorted(t, c.candidates_s[-1] + MARGIN_S, side="left"))
+                cuts += [lo, min(hi, i1)]
         cuts.append(i1)
         for k in range(0, len(cuts) - 1, 2):
             s0, s1 = cuts[k], cuts[k + 1]
@@ -165,6 +175,7 @@ class ShootingProblem:
         sigma_x: float,
         *,
         use_phi: bool = True,
+        counter: list[int] | None = None,
     ) -> None:
         pose = run.pose
         assert pose is not None
@@ -178,22 +189,25 @@ class ShootingProblem:
         self.angle = run.angle_rad()
         self.x_obs = pose.x_m
         self.phi_rows = []
+        self.slow: list[np.ndarray] = []
         layout = []
         pos = 0
         for seg in shooting.segments:
             on = np.nonzero(shooting.on_grid[seg.r0 : seg.r1])[0] + seg.r0
-            if on.size:  # runs of equal counts among the grid rows count once
-                c = run.counts0[on]
-                starts = np.concatenate(([0], np.nonzero(np.diff(c) != 0)[0] + 1))
-                ends = np.concatenate((starts[1:], [c.size]))
-                on = on[(starts + ends - 1) // 2]
+            self.slow.append(slow_readings(run.counts0[on]))
             self.phi_rows.append(on)
             n_x = seg.q1 - seg.q0
             layout.append((pos, pos + on.size, pos + on.size + n_x))
             pos += on.size + n_x
         self.layout = layout
         self.size = pos
-        self.simulations = 0
+        self.counter = [0] if counter is None else counter
+        """Simulations run, shared with the problems this one replaced."""
+
+    @property
+    def simulations(self) -> int:
+        """Simulations of the whole run (or of the segments) so far."""
+        return self.counter[0]
 
     @property
     def segments(self) -> list[Segment]:
@@ -210,7 +224,7 @@ class ShootingProblem:
             params = self.params_for(g)
         except UsageError:
             return None
-        self.simulations += 1
+        self.counter[0] += 1
         return self.sh.simulate(params, loc)
 
     def residuals(self, g: FloatArray, loc: Sequence[FloatArray]) -> FloatArray:
@@ -225,7 +239,9 @@ class ShootingProblem:
         for j, (a, b, c) in enumerate(self.layout):
             rows = self.phi_rows[j]
             if self.use_phi:
-                r[a:b] = (pr.phi_rad[rows] - self.angle[rows]) / self.sigma_phi
+                r[a:b] = quantised_residual(pr.phi_rad[rows], self.run.counts0[rows],
+                                            self.run.resolution_rad, self.slow[j],
+                                            self.sigma_phi)  # fmt: skip
             else:
                 r[a:b] = 0.0
             seg = self.sh.segments[j]
@@ -515,6 +531,64 @@ def start_moving_pieces(
     return out
 
 
+def resegment(
+    problem: ShootingProblem, g: FloatArray, loc: Sequence[FloatArray], merge_v_m_s: float
+) -> tuple[ShootingProblem, list[FloatArray], str]:
+    """Drop the rests the model does not see, then cut the long slides.
+
+    A segment starts on the assumption that the case is at rest there; where the segment
+    before it, simulated through the boundary, arrives still sliding (the first
+    milliseconds of a slide after a duty step, the slow tail of a slide that the position
+    noise hid) faster than ``merge_v_m_s``, the segment is merged into the one before (a model
+    still being fitted ends its slides a little early or late: hence the threshold). Then
+    :func:`split_long`.
+    Returns the new problem, its start states, and what was done ("" when nothing).
+    """
+    run, sh = problem.run, problem.sh
+    pose = run.pose
+    assert pose is not None
+    pr = problem.predict(g, loc)
+    if pr is None:
+        return problem, list(loc), ""
+    keep = [0] + [j for j in range(1, len(problem.segments))
+                  if problem.segments[j].moving
+                  or _arrives_at_rest(pr.end_states[j - 1], merge_v_m_s)]  # fmt: skip
+    said = []
+    if len(keep) < len(problem.segments):
+        said.append(f"{len(problem.segments) - len(keep)} rests merged (the model slides there)")
+        segs = segments_from(run.t_s, pose.t_s, [problem.segments[j].r0 for j in keep],
+                             [problem.segments[j].moving for j in keep])  # fmt: skip
+        loc = [loc[j] for j in keep]
+        problem = _rebuilt(problem, segs)
+        pr = problem.predict(g, loc)
+        if pr is None:
+            return problem, list(loc), ""
+    cut = split_long(problem, pr, loc)
+    if cut is not None:
+        starts, moving, states = cut
+        order = np.argsort(starts)
+        segs = segments_from(run.t_s, pose.t_s, [starts[i] for i in order],
+                             [moving[i] for i in order])  # fmt: skip
+        problem = _rebuilt(problem, segs)
+        loc = start_moving_pieces(problem, g, [states[int(i)] for i in order])
+        said.append(f"long slides cut: {len(segs)} segments")
+    return problem, list(loc), "; ".join(said)
+
+
+def _arrives_at_rest(end: tuple[float, float, float] | None, v_m_s: float) -> bool:
+    return end is not None and abs(end[2]) <= v_m_s
+
+
+def _rebuilt(problem: ShootingProblem, segs: list[Segment]) -> ShootingProblem:
+    sh = problem.sh
+    stride = max(1, round(sh.h_s / float(np.median(np.diff(sh.t_rows)))))
+    new = ShootingProblem(problem.run, LineShooting(sh.t_rows, sh.t_pose, sh.schedule, segs,
+                                                    stride=stride),
+                          problem.base, problem.names, problem.sigma_phi, problem.sigma_x,
+                          counter=problem.counter)  # fmt: skip
+    return new
+
+
 def fit_line(
     run: RunData,
     base: Params,
@@ -539,6 +613,11 @@ def fit_line(
     turned = int(np.max(run.counts0) - np.min(run.counts0))
     if turned < 8:
         raise UsageError(f"no motion in {run.path}: wheel 0's encoder moved {turned} counts")
+    if not np.any(run.duty0 != 0.0):
+        other = "" if run.duty1 is None or not np.any(run.duty1 != 0.0) else (
+            "; it drives wheel 1 (fit it with --model planar)")  # fmt: skip
+        raise UsageError(f"no motion of wheel 0 in {run.path}: its duty is 0 throughout, and "
+                         f"the line model needs a run of the longitudinal wheel{other}")  # fmt: skip
     sigma_phi = run.resolution_rad / math.sqrt(12.0)
     checks: list[Check] = []
     notes: list[str] = []
@@ -568,10 +647,17 @@ def fit_line(
     for name, value in (("M0_n_m", motor.m0_n_m), ("k_n_m_s", motor.k_n_m_s)):
         if name in names:
             params = params.with_values({name: value})
-    if "mu" not in names:
+    hopeless = motor.rms_ratio > HOPELESS_RMS
+    if hopeless:
+        notes.append("the wheel's equation fails so badly in the stick phases that the "
+                     "friction was not fitted")  # fmt: skip
+    if "mu" not in names or hopeless:
         estimates = [_interval(mproblem, msol, name, ("M0_n_m", "k_n_m_s"), base, say)
                      for name in LINE_FITTABLE]  # fmt: skip
         estimates = [e if e.name in names else _fixed(e.name, base) for e in estimates]
+        if "mu" in names:
+            estimates[0] = Estimate("mu", base.mu, -math.inf, math.inf, "-",
+                                    "not identified: the motor stage failed")  # fmt: skip
         nan = np.full(run.t_s.size, np.nan)
         return LineFitResult(run, params, estimates, checks, sigma_x, sigma_phi, msol.converged,
                              nan, nan, np.zeros(0), nan, notes=notes)  # fmt: skip
@@ -604,21 +690,9 @@ def fit_line(
     moved = choose_change_ticks(problem, g0, loc)
     if moved:
         say(f"duty changes placed on their control ticks ({moved} moved)")
-    pr0 = problem.predict(g0, loc)
-    cut = None if pr0 is None else split_long(problem, pr0, loc)
-    spent = sub.simulations
-    if cut is not None:
-        spent += problem.simulations
-        starts, moving, loc = cut
-        segs = segments_from(run.t_s, pose.t_s, starts, moving)
-        order = np.argsort(starts)
-        loc = [loc[int(i)] for i in order]
-        problem = ShootingProblem(
-            run, LineShooting(run.t_s, pose.t_s, problem.sh.schedule, segs, stride=stride),
-            params, names, sigma_phi, sigma_x,
-        )  # fmt: skip
-        loc = start_moving_pieces(problem, g0, loc)
-        say(f"long slides cut: {len(segs)} segments")
+    problem, loc, what = resegment(problem, g0, loc, MERGE_FIRST_M_S)
+    if what:
+        say(what)
 
     # ---------------------------------------------------------------- stage 3: together
     sol = gauss_newton(problem, g0, loc, max_iter=10, progress=say)
@@ -627,6 +701,11 @@ def fit_line(
     if moved:  # the first choice was made on the starting values
         say(f"duty changes placed again ({moved} moved)")
         sol = gauss_newton(problem, sol.g, loc, max_iter=10, progress=say)
+    again, loc2, what = resegment(problem, sol.g, list(sol.loc), MERGE_FITTED_M_S)
+    if what:  # the fitted model sees slides where the first guess saw rest, or the reverse
+        problem = again
+        say(what)
+        sol = gauss_newton(problem, sol.g, loc2, max_iter=10, progress=say)
     if not sol.converged:
         notes.append(f"the fit did not converge in {sol.iterations} iterations")
     estimates = [_interval(problem, sol, name, names, base, say) for name in LINE_FITTABLE]
@@ -649,7 +728,7 @@ def fit_line(
         model_x_m=problem.placed_x(pr),
         model_stick=np.where(np.isfinite(pr.phi_rad), pr.stick.astype(np.float64), np.nan),
         segment_starts_s=[s.t0_s for s in problem.segments],
-        simulations=spent + problem.simulations,
+        simulations=sub.simulations + problem.simulations,
         notes=notes,
     )
 

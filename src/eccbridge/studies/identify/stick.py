@@ -6,8 +6,10 @@ deviation s has ``sqrt(6)*s``; the median of their absolute values (robust again
 ones at the starts and ends of slides) gives a first s, and their mean square over the still
 intervals found with it the final one. A row is "still" when the straight line fitted
 to the positions in a short window around it has a slope within three of its standard errors of
-zero; still runs are then shrunk by a margin on both ends, because a slide starts from v = 0 and
-looks still for its first milliseconds. The fit replaces these guesses by the model's own stick
+zero, and if no step shows within a window of it (the mean of the window after a row differing
+from the mean of the window before it by more than four of its standard errors). Still runs are
+shrunk by a margin on both ends, because a slide starts from v = 0 and looks still for its
+first milliseconds, and ends as slowly (a larger margin there). The fit replaces these guesses by the model's own stick
 phases once it has a model (:mod:`.linefit`).
 """
 
@@ -19,8 +21,10 @@ import numpy as np
 
 from .rundata import FloatArray
 
-WINDOW_S = 0.04
+WINDOW_S = 0.06
 MARGIN_S = 0.03
+START_MARGIN_S = 0.06
+"""Kept off the start of a rest: a slide's slow end hides longer in the noise than its start."""
 MIN_STILL_S = 0.05
 
 
@@ -61,6 +65,7 @@ def still_runs(
     *,
     window_s: float = WINDOW_S,
     margin_s: float = MARGIN_S,
+    start_margin_s: float = START_MARGIN_S,
     min_still_s: float = MIN_STILL_S,
 ) -> list[tuple[float, float]]:
     """Time intervals ``(t_from, t_to)`` in which the position stays still within its noise."""
@@ -83,6 +88,19 @@ def still_runs(
         slope = (stx - st * sx / m) / var_t
         se = sigma_m / np.sqrt(var_t)
     still = np.abs(slope) <= 3.0 * np.maximum(se, 1e-12)
+    # a small slide (a millimetre or two) moves the mean of the window after a row away
+    # from the mean of the window before it, by more than the noise of the two means
+    w = max(2, half)
+    idx = np.arange(n)
+    left = (cx[idx] - cx[np.clip(idx - w, 0, n)]) / np.maximum(idx - np.clip(idx - w, 0, n), 1)
+    right = (cx[np.clip(idx + w, 0, n)] - cx[idx]) / np.maximum(np.clip(idx + w, 0, n) - idx, 1)
+    step = np.abs(right - left)
+    moved = step > 4.0 * sigma_m * math.sqrt(2.0 / w)
+    moved[:w] = False
+    moved[n - w :] = False
+    # a row is still only if no step starts within a window of it
+    near = np.convolve(moved.astype(np.float64), np.ones(2 * w + 1), mode="same") > 0.0
+    still &= ~near
     runs: list[tuple[float, float]] = []
     i = 0
     while i < n:
@@ -92,7 +110,7 @@ def still_runs(
         j = i
         while j < n and still[j]:
             j += 1
-        a, b = float(t[i]) + margin_s, float(t[j - 1]) - margin_s
+        a, b = float(t[i]) + start_margin_s, float(t[j - 1]) - margin_s
         if i == 0:
             a = float(t[0])  # the run starts at rest: no slide to keep away from
         if b - a >= min_still_s:

@@ -12,7 +12,7 @@ numerical differentiation of the quantised angle anywhere; the only approximatio
 steps of at most 4 ms (error about 1e-8 rad, far below one count).
 
 Rows whose count equals the previous row's carry no new information (the same quantisation
-error again): each run of equal counts counts once, at its middle row.
+error again): each run of equal counts counts once, at its middle row (:func:`informative`).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from .gauss import Block, Solution, gauss_newton
 from .rundata import FloatArray
 
 MAX_STEP_S = 4e-3
+SLOW_COUNTS = 6
 MIN_SAMPLES = 6
 """Distinct encoder readings a stick phase needs to take part (4 unknowns of its own + 2)."""
 
@@ -65,14 +66,50 @@ class MotorFit:
     converged: bool
 
 
-def distinct_rows(counts: np.ndarray, i0: int, i1: int) -> np.ndarray:
-    """Indices in [i0, i1) standing for the runs of equal counts (the middle row of each)."""
-    c = counts[i0:i1]
-    if c.size == 0:
+def informative(counts: np.ndarray) -> np.ndarray:
+    """Positions standing for each run of equal readings (its middle one): for counting."""
+    if counts.size == 0:
         return np.zeros(0, dtype=np.int64)
-    starts = np.concatenate(([0], np.nonzero(np.diff(c) != 0)[0] + 1))
-    ends = np.concatenate((starts[1:], [c.size]))
-    return (i0 + (starts + ends - 1) // 2).astype(np.int64)
+    starts = np.concatenate(([0], np.nonzero(np.diff(counts) != 0)[0] + 1))
+    ends = np.concatenate((starts[1:], [counts.size]))
+    return ((starts + ends - 1) // 2).astype(np.int64)
+
+
+def slow_readings(counts: np.ndarray, min_step: int | None = None) -> np.ndarray:
+    """True for readings less than ``min_step`` counts from a neighbouring reading."""
+    step = SLOW_COUNTS if min_step is None else min_step
+    if counts.size == 0:
+        return np.zeros(0, dtype=bool)
+    near = np.abs(np.diff(counts)) < step
+    out = np.zeros(counts.size, dtype=bool)
+    out[1:] |= near
+    out[:-1] |= near
+    return out
+
+
+def quantised_residual(
+    pred: FloatArray, counts: np.ndarray, resolution: float, slow: np.ndarray, sigma: float
+) -> FloatArray:
+    """Model angle against encoder readings, in units of the quantisation noise.
+
+    A reading of a wheel that moves several counts between rows has an error uniform over one
+    count, independent from row to row: the residual is the model's distance from the count's
+    centre. A reading of a slow or resting wheel (a run of equal counts) says only that the
+    angle was somewhere in that count, and its error is far from independent from row to row:
+    the residual is the model's distance from the count's interval, zero inside. (Taking the
+    centre there would pull a wheel at rest, or turning round inside a count, towards the
+    centre: a bias in M0 and k of some 1e-4.)
+    """
+    lo = counts * resolution
+    centre = lo + 0.5 * resolution
+    outside = pred - np.clip(pred, lo, lo + resolution)
+    out: FloatArray = np.where(slow, outside, pred - centre) / sigma
+    return out
+
+
+def distinct_rows(counts: np.ndarray, i0: int, i1: int) -> np.ndarray:
+    """Rows in [i0, i1) with independent quantisation errors (see :func:`informative`)."""
+    return i0 + informative(counts[i0:i1])
 
 
 class _Batch:
@@ -96,15 +133,16 @@ class _Batch:
         self.dt = np.zeros((self.p, n))
         self.obs = np.zeros((self.p, n))
         self.w = np.zeros((self.p, n))
+        self.counts = np.zeros((self.p, n), dtype=np.int64)
+        self.slow = np.zeros((self.p, n), dtype=bool)
         self.duty = np.array([ph.duty for ph in phases])
         for j, rows in enumerate(self.rows):
             m = rows.size
             self.dt[j, 1:m] = np.diff(t[rows])
             self.obs[j, :m] = angle[rows]
-            c = counts[rows]
-            starts = np.concatenate(([0], np.nonzero(np.diff(c) != 0)[0] + 1))
-            ends = np.concatenate((starts[1:], [m]))
-            self.w[j, (starts + ends - 1) // 2] = 1.0
+            self.w[j, :m] = 1.0
+            self.counts[j, :m] = counts[rows]
+            self.slow[j, :m] = slow_readings(counts[rows])
         self.samples = int(self.w.sum())
 
     def integrate(
@@ -224,11 +262,13 @@ class MotorProblem:
     variational equations integrated with the state, so it is exact to the integration error.
     """
 
-    def __init__(self, batch: _Batch, wc: WheelConstants, sigma_rad: float) -> None:
+    def __init__(
+        self, batch: _Batch, wc: WheelConstants, sigma_rad: float, resolution_rad: float
+    ) -> None:
         self.batch = batch
+        self.resolution = resolution_rad
         self.wc = wc
         self.sigma_rad = sigma_rad
-        self._cache: tuple[tuple[float, ...], FloatArray] | None = None
         mask = batch.w.ravel() > 0.0
         self.keep = np.nonzero(mask)[0]
         rows_of = np.full(batch.w.size, -1, dtype=np.int64)
@@ -246,14 +286,22 @@ class MotorProblem:
 
     def residuals(self, g: FloatArray, loc: Sequence[FloatArray]) -> FloatArray:
         pred, _om, _sens = self.run(g, loc)
-        r: FloatArray = ((pred - self.batch.obs).ravel()[self.keep]) / self.sigma_rad
-        return r
+        b = self.batch
+        k = self.keep
+        return quantised_residual(pred.ravel()[k], b.counts.ravel()[k], self.resolution,
+                                  b.slow.ravel()[k], self.sigma_rad)  # fmt: skip
 
     def jacobian(
         self, g: FloatArray, loc: Sequence[FloatArray], r: FloatArray
     ) -> tuple[FloatArray, list[Block]]:
-        _pred, _om, sens = self.run(g, loc)
-        flat = sens.reshape(-1, 4)[self.keep] / self.sigma_rad
+        pred, _om, sens = self.run(g, loc)
+        k = self.keep
+        b = self.batch
+        p = pred.ravel()[k]
+        lo = b.counts.ravel()[k] * self.resolution
+        inside = b.slow.ravel()[k] & (p >= lo) & (p <= lo + self.resolution)
+        flat = sens.reshape(-1, 4)[k] / self.sigma_rad
+        flat[inside] = 0.0  # a reading's interval: no slope inside it
         jg = flat[:, 2:].copy()
         blocks = [Block(rows, flat[rows, :2]) for rows in self.rows]
         return jg, blocks
@@ -285,8 +333,14 @@ def fit_motor(
             f"with {MIN_SAMPLES} or more distinct encoder readings in this run"
         )
     b = _Batch(t, angle, counts, use)
-    phi0, om0, m0, k = _initial_guess(b, wc)
-    problem = MotorProblem(b, wc, sigma_rad)
+    try:
+        phi0, om0, m0, k = _initial_guess(b, wc)
+    except np.linalg.LinAlgError:
+        raise UsageError(
+            "the motor (M0, k) cannot be told apart in this run: its stick phases do not show "
+            "the wheel at several speeds and duties (run examples/profiles/ident-line.toml)"
+        ) from None
+    problem = MotorProblem(b, wc, sigma_rad, math.sqrt(12.0) * sigma_rad)
     loc = [np.array([a, w]) for a, w in zip(phi0, om0, strict=True)]
     sol = gauss_newton(problem, np.array([m0, k]), loc)
     cov = sol.normal.covariance() * sol.variance_scale

@@ -1,0 +1,18 @@
+"""Session fixtures shared by several test modules."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from identify_runs import IDENT_SHORT, TrueRig, record, with_pose_noise
+
+
+@pytest.fixture(scope="session")
+def ident_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[TrueRig, Path]:
+    """One short identification run of a known line rig, 0.5 mm pose noise (recorded once)."""
+    rig = TrueRig(mu=0.34, M0_n_m=0.36, k_n_m_s=0.018)
+    d = tmp_path_factory.mktemp("ident")
+    raw = record(rig, IDENT_SHORT, d / "run.csv", rate_hz=250)
+    return rig, with_pose_noise(raw, d / "noisy.csv", 0.5e-3, 7)
