@@ -644,23 +644,26 @@ def fit_line(
                              "case sticks (a wheel slipping on its shaft, or a motor that is not "
                              "the straight line of eq. 4)"))  # fmt: skip
     params = base
+    hopeless = motor.rms_ratio > HOPELESS_RMS or not (motor.m0_n_m > 0.0 and motor.k_n_m_s >= 0.0)
     for name, value in (("M0_n_m", motor.m0_n_m), ("k_n_m_s", motor.k_n_m_s)):
-        if name in names:
+        if name in names and not hopeless:
             params = params.with_values({name: value})
-    hopeless = motor.rms_ratio > HOPELESS_RMS
     if hopeless:
         notes.append("the wheel's equation fails so badly in the stick phases that the "
                      "friction was not fitted")  # fmt: skip
     if "mu" not in names or hopeless:
         estimates = [_interval(mproblem, msol, name, ("M0_n_m", "k_n_m_s"), base, say)
                      for name in LINE_FITTABLE]  # fmt: skip
+        if hopeless:
+            estimates = [_unexplained(e) for e in estimates]
         estimates = [e if e.name in names else _fixed(e.name, base) for e in estimates]
         if "mu" in names:
             estimates[0] = Estimate("mu", base.mu, -math.inf, math.inf, "-",
                                     "not identified: the motor stage failed")  # fmt: skip
         nan = np.full(run.t_s.size, np.nan)
+        no_x = np.full(0 if pose is None else pose.t_s.size, np.nan)
         return LineFitResult(run, params, estimates, checks, sigma_x, sigma_phi, msol.converged,
-                             nan, nan, np.zeros(0), nan, notes=notes)  # fmt: skip
+                             nan, nan, no_x, nan, notes=notes)  # fmt: skip
 
     # ---------------------------------------------------------------- stage 2: mu alone
     assert pose is not None
@@ -731,6 +734,13 @@ def fit_line(
         simulations=sub.simulations + problem.simulations,
         notes=notes,
     )
+
+
+def _unexplained(e: Estimate) -> Estimate:
+    if e.status == "fixed":
+        return e
+    return Estimate(e.name, e.value, -math.inf, math.inf, e.unit,
+                    "not identified: the model does not explain the run")  # fmt: skip
 
 
 def _fixed(name: str, base: Params) -> Estimate:
