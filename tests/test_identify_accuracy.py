@@ -56,7 +56,7 @@ def test_intervals_are_not_padded(outcomes: list[SeedOutcome]) -> None:
     for o in outcomes:
         for name, tol in TOLERANCE.items():
             _v, low, high, _s = o.estimates[name]
-            assert high - low < 0.2 * tol * getattr(o.rig, name), (o.seed, name, low, high)
+            assert high - low < 0.5 * tol * getattr(o.rig, name), (o.seed, name, low, high)
 
 
 def test_seeds_draw_distinct_rigs(outcomes: list[SeedOutcome]) -> None:

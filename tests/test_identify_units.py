@@ -131,7 +131,9 @@ def test_duty_changes_between_rows_have_candidate_ticks() -> None:
     assert s.at(0.0195) == 0.0 and s.at(0.0201) == -1.0  # the row that shows it, by default
     assert s.with_choice(0, 0).at(0.0175) == -1.0
     assert s.pieces(0.0, 0.03) == [(0.0, c.t_s, 0.0), (c.t_s, 0.03, -1.0)]
-    assert applied_duty(np.array([0.5, -0.8, 0.999])).tolist() == [128 / 255, -204 / 255, 1.0]
+    q15 = np.round(np.array([0.5, -0.8, 0.999, 0.3, 0.7]) * 32767) / 32767  # as telemetry has them
+    # as the firmware rounds float32(d)*255: 0.3 -> 77 (76.5000003), 0.7 -> 178 (178.4999997)
+    assert applied_duty(q15).tolist() == [128 / 255, -204 / 255, 1.0, 77 / 255, 178 / 255]
 
 
 def test_still_runs_and_noise_from_a_noisy_staircase() -> None:

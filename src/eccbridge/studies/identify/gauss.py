@@ -68,6 +68,10 @@ class Normal:
         """Each block's best local step once the globals move by ``dg``."""
         return [-(inv @ (gl + hlg @ dg)) for inv, hlg, gl in zip(self.inv_ll, self.h_lg, self.g_l)]
 
+    def locals_following(self, dg: FloatArray) -> list[FloatArray]:
+        """How each block's locals follow a move ``dg`` of the globals (no step of their own)."""
+        return [-(inv @ (hlg @ dg)) for inv, hlg in zip(self.inv_ll, self.h_lg, strict=True)]
+
     def decrease(self) -> float:
         """How much the full Gauss-Newton step would lower chi2 if the model were linear."""
         d = float(self.b @ solve_scaled(self.s, self.b))
@@ -337,7 +341,7 @@ def _profile_rise(
 ) -> float | None:
     """chi2 rise with global ``index`` moved by delta and the others re-minimised (one step)."""
     dg = follow * delta
-    dl = sol.normal.locals_for(dg)
+    dl = sol.normal.locals_following(dg)
     g = sol.g + dg
     loc = _add(sol.loc, dl)
     r = problem.residuals(g, loc)

@@ -30,7 +30,7 @@ from .gauss import Block, Problem, Solution, gauss_newton, profile_interval
 from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
-from .stick import MARGIN_S, position_noise_m, still_noise_m, still_runs
+from .stick import position_noise_m, still_noise_m, still_runs
 from .wheel import MotorFit, Phase, WheelConstants, fit_motor, quantised_residual, slow_readings
 
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
@@ -54,6 +54,9 @@ MU_GRID = (0.05, 1.5, 16)
 MU_SEARCH_TOL = 2e-3
 SEARCH_SEGMENTS = 4
 """The first search for mu uses only the segments in which the body travelled farthest."""
+AFTER_CHANGE_S = 0.1
+EXHAUSTIVE_TICKS = 6
+"""Up to this many candidate ticks of a duty change are all tried."""
 MERGE_FIRST_M_S = 0.005
 MERGE_FITTED_M_S = 0.0005
 """A rest is dropped where the model arrives faster than this (first guess / fitted model)."""
@@ -133,9 +136,10 @@ def stick_phases(
 ) -> list[Phase]:
     """Row ranges of the still intervals, cut at each duty change.
 
-    The rows where the change may have happened are left out, and so are the first
-    :data:`~.stick.MARGIN_S` after it: a step of the duty can start a slide at once, whose
-    first milliseconds the position cannot tell from rest.
+    The rows where the change may have happened are left out, and so are the
+    :data:`AFTER_CHANGE_S` after it: a step of the duty can start a slide at once, whose first
+    milliseconds the position cannot tell from rest; and the segment that runs through the
+    change needs the wheel's response to it to tell on which tick it came.
     """
     t = run.t_s
     out = []
@@ -146,7 +150,7 @@ def stick_phases(
         for c in schedule.changes:
             if c.candidates_s[-1] > t[i0] and c.candidates_s[0] <= t[max(i0, i1 - 1)]:
                 lo = int(np.searchsorted(t, c.candidates_s[0], side="left"))
-                hi = int(np.searchsorted(t, c.candidates_s[-1] + MARGIN_S, side="left"))
+                hi = int(np.searchsorted(t, c.candidates_s[-1] + AFTER_CHANGE_S, side="left"))
                 cuts += [lo, min(hi, i1)]
         cuts.append(i1)
         for k in range(0, len(cuts) - 1, 2):
@@ -365,7 +369,7 @@ def refine_locals(
     loc: list[FloatArray],
     j: int,
     pr: Prediction,
-    iterations: int = 2,
+    iterations: int = 3,
 ) -> Prediction:
     """A few Gauss-Newton steps on segment j's start state alone (``loc[j]`` is updated)."""
     sh = problem.sh
@@ -399,8 +403,8 @@ def choose_change_ticks(
     For a candidate tick the segments the change falls into are simulated again, their start
     states re-fitted (:func:`refine_locals`), and their chi2 compared. A shifted torque step
     changes the motion about linearly in the shift, so chi2 is about quadratic in it: with
-    more than three candidates the ends and the middle are tried and the parabola's vertex
-    (with its neighbours) decides. A change with hardly any data after it in its segment is
+    more than :data:`EXHAUSTIVE_TICKS` candidates (telemetry slower than 170 Hz) the ends and
+    the middle are tried and the parabola's vertex (with its neighbours) decides. A change with hardly any data after it in its segment is
     left alone; ``only_poor`` leaves alone every change whose segments already fit (chi2 per
     residual below 1.5). ``loc`` is updated to the chosen ticks' start states.
     """
@@ -438,7 +442,7 @@ def choose_change_ticks(
                 tried[k] = (c if math.isfinite(c) else math.inf, states, pr)
             return tried[k][0]
 
-        if n <= 3:
+        if n <= EXHAUSTIVE_TICKS:
             for k in range(n):
                 trial(k)
         else:

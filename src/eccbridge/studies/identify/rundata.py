@@ -26,6 +26,7 @@ IntArray = npt.NDArray[np.int64]
 PWM_LEVELS = 255
 """The H-bridge's PWM resolution: the firmware applies ``round(|d|*255)/255`` with d's sign."""
 
+
 DEFAULT_COUNTS_PER_REV = 1920
 """Encoder counts per revolution of the simulated rig (the CSV does not record it)."""
 
@@ -91,9 +92,24 @@ class RunData:
         )  # fmt: skip
 
 
+Q15 = 32767.0
+
+
 def applied_duty(duty: FloatArray) -> FloatArray:
-    """The duty the H-bridge applies: 8-bit PWM of ``|d|`` with the sign of d."""
-    return np.sign(duty) * np.round(np.abs(duty) * PWM_LEVELS) / PWM_LEVELS
+    """The duty the H-bridge applies: 8-bit PWM of ``|d|``, rounded half up, with d's sign.
+
+    The firmware rounds its own single-precision duty, ``round(|float32(d)|*255)``, and the
+    telemetry reports the duty in Q15 (1/32767 steps), which loses which side of a tie a duty
+    such as 0.3 (76.5000003/255) or 0.7 (178.4999997/255) was on. A duty within half a Q15 step
+    of a four-decimal number is taken to be that number (what profiles and commands send),
+    and its float32 value is rounded as the firmware does.
+    """
+    snapped = np.round(duty, 4)
+    near = np.abs(duty - snapped) <= 0.5 / Q15 + 1e-12
+    d = np.where(near, snapped, duty).astype(np.float32).astype(np.float64)
+    steps = np.floor(np.abs(d) * PWM_LEVELS + 0.5)
+    out: FloatArray = np.sign(d) * steps / PWM_LEVELS
+    return out
 
 
 def _read_table(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
