@@ -20,10 +20,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from identify_runs import IDENT_LINE, TrueRig, record, with_pose_noise  # noqa: E402
+from identify_runs import IDENT_LINE, TrueRig, record, with_pose_noise
 
-from eccbridge.studies.identify import fit_line, load_run  # noqa: E402
-from sim_backend.model.params import Params  # noqa: E402
+from eccbridge.studies.identify import fit_line, load_run
+from sim_backend.model.params import Params
 
 REPEATS = 3  # a shared 2-core machine is noisy: best and median of three fits
 
@@ -46,15 +46,23 @@ def main() -> None:
         sims = res.simulations
     cpu.sort()
     wall.sort()
-    print(f"fit of a {duration:.2f} s run at {args.rate} Hz (mu, M0, k and their profile "
-          f"intervals; {sims} simulations), best / median of {REPEATS}:")  # fmt: skip
-    print(f"  CPU time  {cpu[0]:.2f} / {cpu[1]:.2f} s: ratio {cpu[0] / duration:.3f} / "
-          f"{cpu[1] / duration:.3f} of the run's duration (goal < 0.5)")  # fmt: skip
-    print(f"  wall time {wall[0]:.2f} / {wall[1]:.2f} s: ratio {wall[0] / duration:.3f} / "
-          f"{wall[1] / duration:.3f}")  # fmt: skip
+    print(
+        f"fit of a {duration:.2f} s run at {args.rate} Hz (mu, M0, k and their profile "
+        f"intervals; {sims} simulations), best / median of {REPEATS}:"
+    )
+    print(
+        f"  CPU time  {cpu[0]:.2f} / {cpu[1]:.2f} s: ratio {cpu[0] / duration:.3f} / "
+        f"{cpu[1] / duration:.3f} of the run's duration (goal < 0.5)"
+    )
+    print(
+        f"  wall time {wall[0]:.2f} / {wall[1]:.2f} s: ratio {wall[0] / duration:.3f} / "
+        f"{wall[1] / duration:.3f}"
+    )
     for e in res.estimates:
-        print(f"  {e.name} = {e.value:.6g} [{e.low:.6g}, {e.high:.6g}] (true "
-              f"{getattr(rig, e.name):g})")  # fmt: skip
+        print(
+            f"  {e.name} = {e.value:.6g} [{e.low:.6g}, {e.high:.6g}] (true "
+            f"{getattr(rig, e.name):g})"
+        )
 
 
 if __name__ == "__main__":

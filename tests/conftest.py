@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
 from identify_runs import IDENT_SHORT, TrueRig, record, with_pose_noise
 
 

@@ -34,8 +34,10 @@ class TrueRig:
     model: str = "line"
 
     def url(self, extra: str = "") -> str:
-        q = (f"sim://?lockstep=1&model={self.model}&baud=1000000&mu={self.mu!r}"
-             f"&M0_n_m={self.M0_n_m!r}&k_n_m_s={self.k_n_m_s!r}{extra}")  # fmt: skip
+        q = (
+            f"sim://?lockstep=1&model={self.model}&baud=1000000&mu={self.mu!r}"
+            f"&M0_n_m={self.M0_n_m!r}&k_n_m_s={self.k_n_m_s!r}{extra}"
+        )
         return q
 
 

@@ -10,8 +10,8 @@ are recorded and fitted once per session, two at a time.
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
-import pytest
 
+import pytest
 from identify_runs import SeedOutcome, record_and_fit
 
 SEEDS = range(10)

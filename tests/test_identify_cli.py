@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
-from eccbridge.cli import main
 from identify_runs import TrueRig
 from rerun_readback import read
+
+from eccbridge.cli import main
 
 
 def invoke(*args: str, env: dict[str, str] | None = None) -> tuple[int, str, str]:
@@ -24,8 +24,17 @@ def fitted(ident_run: tuple[TrueRig, Path], tmp_path_factory: pytest.TempPathFac
     """One fit with every output asked for."""
     _rig, run = ident_run
     d = tmp_path_factory.mktemp("fit")
-    code, out, err = invoke("fit", str(run), "--no-progress", "--report", str(d / "report"),
-                            "--save", str(d / "fit.rrd"), "--out", str(d / "fit.toml"))  # fmt: skip
+    code, out, err = invoke(
+        "fit",
+        str(run),
+        "--no-progress",
+        "--report",
+        str(d / "report"),
+        "--save",
+        str(d / "fit.rrd"),
+        "--out",
+        str(d / "fit.toml"),
+    )
     assert code == 0, err
     return {"dir": d, "out": out, "err": err, "run": run}
 
@@ -97,8 +106,16 @@ def test_the_params_file_makes_a_twin(fitted: dict, tmp_path: Path) -> None:
 
 def test_compare_by_the_measured_angle(fitted: dict, tmp_path: Path) -> None:
     toml = fitted["dir"] / "fit.toml"
-    code, out, err = invoke("compare", str(fitted["run"]), "--params", str(toml), "--drive",
-                            "angle", "--report", str(tmp_path / "rep"))  # fmt: skip
+    code, out, err = invoke(
+        "compare",
+        str(fitted["run"]),
+        "--params",
+        str(toml),
+        "--drive",
+        "angle",
+        "--report",
+        str(tmp_path / "rep"),
+    )
     assert code == 0, err
     assert "prescribed" not in err
     assert "step per revolution" in out

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from identify_runs import TrueRig, record, with_pose_noise
 
 from eccbridge.cli import main
-from identify_runs import TrueRig, record, with_pose_noise
 
 
 def fit(*args: str) -> tuple[int, str, str]:
@@ -44,8 +44,9 @@ def turning_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The planar device with both wheels running: the body turns and moves sideways."""
     d = tmp_path_factory.mktemp("turning")
     rig = TrueRig(0.3, 0.341, 0.020, model="planar")
-    raw = record(rig, "w0=duty:-1@2.5s;w1=duty:0.8@2.5s", d / "raw.csv", rate_hz=250,
-                 allow_model_error=True)  # fmt: skip
+    raw = record(
+        rig, "w0=duty:-1@2.5s;w1=duty:0.8@2.5s", d / "raw.csv", rate_hz=250, allow_model_error=True
+    )
     return with_pose_noise(raw, d / "run.csv", 0.5e-3, 3)
 
 
@@ -129,8 +130,9 @@ def test_a_run_that_never_slides_cannot_give_mu(tmp_path: Path) -> None:
 
 def test_a_weak_motor_that_cannot_turn_the_wheel_is_told_not_fitted(tmp_path: Path) -> None:
     rig = TrueRig(0.45, 0.8 * 0.341, 1.3 * 0.020)  # M0 < m1*a*g: the wheel only swings
-    raw = record(rig, "w0=duty:0.5@0.6s+duty:0@0.5s+duty:-1@1.5s", tmp_path / "raw.csv",
-                 rate_hz=250)  # fmt: skip
+    raw = record(
+        rig, "w0=duty:0.5@0.6s+duty:0@0.5s+duty:-1@1.5s", tmp_path / "raw.csv", rate_hz=250
+    )
     run = with_pose_noise(raw, tmp_path / "run.csv", 0.5e-3, 2)
     code, _out, err = fit(str(run))
     assert code == 2 and "mu cannot be identified" in err

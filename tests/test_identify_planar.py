@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from identify_runs import TrueRig, record, with_pose_noise
 
 from eccbridge.cli import main
-from identify_runs import TrueRig, record, with_pose_noise
 
 TURN = "w1=duty:0.5@0.6s+duty:0@0.5s+duty:1@2s"
 """ident-turn.toml, shortened."""
@@ -25,8 +25,9 @@ def turn_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[TrueRig, Path]:
 
 def test_planar_fit_of_a_turning_run(turn_run: tuple[TrueRig, Path]) -> None:
     rig, run = turn_run
-    res = CliRunner().invoke(main, ["fit", str(run), "--model", "planar", "--fit", "mu,M0,k",
-                                    "--no-progress", "--json"])  # fmt: skip
+    res = CliRunner().invoke(
+        main, ["fit", str(run), "--model", "planar", "--fit", "mu,M0,k", "--no-progress", "--json"]
+    )
     assert res.exit_code == 0, res.stderr
     doc = json.loads(res.stdout)
     est = {p["name"]: p for p in doc["parameters"]}

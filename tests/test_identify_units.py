@@ -38,12 +38,15 @@ class Linear:
         self.x = [rng.uniform(-1, 1, n) for _ in range(blocks)]
         self.true = (2.0, 0.5)
         self.off = rng.normal(0, 1, blocks)
-        self.y = [self.true[0] * x + self.true[1] * x**2 + c + rng.normal(0, 1, n)
-                  for x, c in zip(self.x, self.off, strict=True)]  # fmt: skip
+        self.y = [
+            self.true[0] * x + self.true[1] * x**2 + c + rng.normal(0, 1, n)
+            for x, c in zip(self.x, self.off, strict=True)
+        ]
 
     def residuals(self, g: FloatArray, loc: Sequence[FloatArray]) -> FloatArray:
-        return np.concatenate([g[0] * x + g[1] * x**2 + c[0] - y
-                               for x, y, c in zip(self.x, self.y, loc, strict=True)])  # fmt: skip
+        return np.concatenate(
+            [g[0] * x + g[1] * x**2 + c[0] - y for x, y, c in zip(self.x, self.y, loc, strict=True)]
+        )
 
     def jacobian(
         self, g: FloatArray, loc: Sequence[FloatArray], r: FloatArray
@@ -116,7 +119,9 @@ def test_a_slow_reading_only_says_which_count() -> None:
     slow = slow_readings(counts)
     assert slow.tolist() == [True, True, True, False, False]
     res = 0.01
-    inside = quantised_residual(np.array([0.1005, 0.1099, 0.1101, 0.2, 0.4]), counts, res, slow, 1.0)
+    inside = quantised_residual(
+        np.array([0.1005, 0.1099, 0.1101, 0.2, 0.4]), counts, res, slow, 1.0
+    )
     assert inside[:2].tolist() == [0.0, 0.0]
     assert inside[2] == pytest.approx(0.0001)  # beyond the count's upper edge
     assert inside[3] == pytest.approx(0.2 - 0.205)  # from the centre

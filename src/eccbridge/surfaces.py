@@ -44,12 +44,12 @@ class Surface:
 
 
 TABLE2 = (
-    Surface("laminated-chipboard-1", 0.31, "paper, Table 2, No 1: smooth, microscopic uniform embossing"),
+    Surface("laminated-chipboard-1", 0.31, "paper, Table 2, No 1: smooth, uniform embossing"),
     Surface("glass", 0.52, "paper, Table 2, No 2: smooth"),
     Surface("laminated-chipboard-2", 0.35, "paper, Table 2, No 3: smooth, moth-eye pattern"),
     Surface("plywood", 0.34, "paper, Table 2, No 4: very rough, non-uniform"),
     Surface("plastic", 0.32, "paper, Table 2, No 5: slightly rough, uniform"),
-)  # fmt: skip
+)
 """The paper's surfaces (Table 2), always in the library."""
 
 

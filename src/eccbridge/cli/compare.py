@@ -24,10 +24,13 @@ from eccbridge.cli.rerunopts import rerun_options
 )
 @run_options
 @click.option(
-    "--drive", type=click.Choice(["duty", "angle"]), default="duty", show_default=True,
+    "--drive",
+    type=click.Choice(["duty", "angle"]),
+    default="duty",
+    show_default=True,
     help="duty: the model runs on the run's duty from rest; angle: the prescribed-motion model "
     "follows the measured wheel angle (the motor left out).",
-)  # fmt: skip
+)
 @output_options
 @rerun_options
 @one_line_errors
@@ -57,8 +60,8 @@ def command(
     params = line_params(params_file, model_items(overrides, mu, surfaces_file))
     result = compare_run(run, params, drive)
     shown = ", ".join(f"{k} = {v:g}" for k, v in params.as_dict().items())
-    findings = Findings(f"eccbridge compare (line model, drive {drive})", result.overlay,
-                        meta={"run": str(run_csv), "drive": drive, "parameters": shown})  # fmt: skip
+    meta = {"run": str(run_csv), "drive": drive, "parameters": shown}
+    findings = Findings(f"eccbridge compare (line model, drive {drive})", result.overlay, meta=meta)
     if result.failed:
         findings.notes.append(f"the model stopped: {result.failed}")
     lines = [f"compare {run_csv} with the line model driven by the {drive} ({shown})", ""]

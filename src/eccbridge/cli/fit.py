@@ -52,22 +52,34 @@ def _names(text: str | None, model: str) -> tuple[str, ...]:
 )
 @run_options
 @click.option(
-    "--fit", "fit_names", default=None, metavar="NAMES",
+    "--fit",
+    "fit_names",
+    default=None,
+    metavar="NAMES",
     help="Comma-separated parameters to fit [line: mu,M0,k; planar: mu,M0,k,Ic_kg_m2].",
-)  # fmt: skip
+)
 @click.option(
-    "--model", type=click.Choice(["line", "planar"]), default="line", show_default=True,
+    "--model",
+    type=click.Choice(["line", "planar"]),
+    default="line",
+    show_default=True,
     help="line: the paper's 1-D model (wheel 0); planar: both wheels, the whole pose.",
-)  # fmt: skip
+)
 @click.option(
-    "--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
     metavar="FILE.toml",
     help="Write the fitted parameters as a params file for simulate, sim and sweep (--params).",
-)  # fmt: skip
+)
 @click.option(
-    "--surface", "surface_name", default=None, metavar="NAME",
+    "--surface",
+    "surface_name",
+    default=None,
+    metavar="NAME",
     help="Record the fitted mu in the surface library under NAME (then --mu NAME works).",
-)  # fmt: skip
+)
 @output_options
 @rerun_options
 @one_line_errors
@@ -103,8 +115,13 @@ def command(
     outcome = fit_run(run, model, names, params_file, items, progress=progress_printer(no_progress))
     findings = outcome.findings
     findings.meta.update({"run": str(run_csv), "model": model, "fitted": ", ".join(names)})
-    lines = [f"fit of {run_csv} ({model} model, {run.duration_s:.2f} s, "
-             f"{outcome.simulations} simulations)", "", table(findings.rows), ""]  # fmt: skip
+    lines = [
+        f"fit of {run_csv} ({model} model, {run.duration_s:.2f} s, "
+        f"{outcome.simulations} simulations)",
+        "",
+        table(findings.rows),
+        "",
+    ]
     for name, value, limit, ok, _text in findings.checks:
         lines.append(f"check: {name} = {value:.3g} (limit {limit:.3g}): {'ok' if ok else 'FAILED'}")
     lines += [f"note: {n}" for n in findings.notes]
@@ -120,25 +137,28 @@ def command(
     missing = [r for r in findings.rows if r.status.startswith("not identified")]
     if missing:
         r = missing[0]
+        why = r.status.removeprefix("not identified: ")
         raise UsageError(
-            f"{r.name} is not identified by {run_csv} ({r.status.removeprefix('not identified: ')});"
-            " a longer run, or one of the identification profiles (examples/profiles/ident-*.toml)"
-            " gives it"
+            f"{r.name} is not identified by {run_csv} ({why}); a longer run, or one of the "
+            "identification profiles (examples/profiles/ident-*.toml) gives it"
         )
     if out_path is not None:
         try:
             out_path.write_text(params_text, encoding="utf-8")
         except OSError as exc:
             raise UsageError(f"cannot write {out_path}: {exc.strerror}") from None
-        click.echo(f"parameters: {out_path} (use: eccbridge simulate --params {out_path})", err=True)
+        click.echo(
+            f"parameters: {out_path} (use: eccbridge simulate --params {out_path})", err=True
+        )
     if surface_name is not None:
         from eccbridge.surfaces import Surface, add_surface
 
         est = next(r for r in findings.rows if r.name == "mu")
         day = datetime.date.today().isoformat()
         where = add_surface(
-            Surface(surface_name, est.value, f"eccbridge fit of {run_csv}, {day}", est.low,
-                    est.high),
+            Surface(
+                surface_name, est.value, f"eccbridge fit of {run_csv}, {day}", est.low, est.high
+            ),
             surfaces_file,
-        )  # fmt: skip
+        )
         click.echo(f"surface: {surface_name} (mu {est.value:.4g}) in {where}", err=True)

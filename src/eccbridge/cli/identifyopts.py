@@ -27,26 +27,56 @@ F = TypeVar("F", bound=Callable[..., Any])
 def run_options(func: F) -> F:
     """The run, its track, the encoder's resolution and the model's parameters."""
     options = [
-        click.argument("run_csv", metavar="RUN.csv", type=click.Path(dir_okay=False, path_type=Path)),
-        click.option("--track", "track_csv", type=click.Path(dir_okay=False, path_type=Path),
-                     default=None, metavar="TRACK.csv",
-                     help="The body's pose from a tracker, on device time (t_s, x_m[, y_m, "
-                     "theta_rad]); replaces the run's own x_m."),
-        click.option("--counts-per-rev", type=click.IntRange(1, 1_000_000), default=1920,
-                     show_default=True, help="Encoder counts per wheel revolution of the rig."),
-        click.option("--params", "params_file", type=click.Path(dir_okay=False, path_type=Path),
-                     default=None, metavar="FILE.toml",
-                     help="The model's parameters (NAME = number lines), before --param."),
-        click.option("--param", "overrides", multiple=True, metavar="NAME=VALUE",
-                     help="Set one model parameter (repeatable)."),
-        click.option("--mu", default=None, metavar="X|SURFACE",
-                     help="Friction coefficient, a number or a surface of the library "
-                     "(glass, plywood, ...; see docs/identification.md)."),
-        click.option("--surfaces", "surfaces_file", type=click.Path(dir_okay=False, path_type=Path),
-                     default=None, metavar="FILE.toml",
-                     help="The surface library [$ECCBRIDGE_SURFACES or "
-                     "~/.config/eccbridge/surfaces.toml]."),
-    ]  # fmt: skip
+        click.argument(
+            "run_csv", metavar="RUN.csv", type=click.Path(dir_okay=False, path_type=Path)
+        ),
+        click.option(
+            "--track",
+            "track_csv",
+            type=click.Path(dir_okay=False, path_type=Path),
+            default=None,
+            metavar="TRACK.csv",
+            help="The body's pose from a tracker, on device time (t_s, x_m[, y_m, "
+            "theta_rad]); replaces the run's own x_m.",
+        ),
+        click.option(
+            "--counts-per-rev",
+            type=click.IntRange(1, 1_000_000),
+            default=1920,
+            show_default=True,
+            help="Encoder counts per wheel revolution of the rig.",
+        ),
+        click.option(
+            "--params",
+            "params_file",
+            type=click.Path(dir_okay=False, path_type=Path),
+            default=None,
+            metavar="FILE.toml",
+            help="The model's parameters (NAME = number lines), before --param.",
+        ),
+        click.option(
+            "--param",
+            "overrides",
+            multiple=True,
+            metavar="NAME=VALUE",
+            help="Set one model parameter (repeatable).",
+        ),
+        click.option(
+            "--mu",
+            default=None,
+            metavar="X|SURFACE",
+            help="Friction coefficient, a number or a surface of the library "
+            "(glass, plywood, ...; see docs/identification.md).",
+        ),
+        click.option(
+            "--surfaces",
+            "surfaces_file",
+            type=click.Path(dir_okay=False, path_type=Path),
+            default=None,
+            metavar="FILE.toml",
+            help="The surface library [$ECCBRIDGE_SURFACES or ~/.config/eccbridge/surfaces.toml].",
+        ),
+    ]
     for opt in reversed(options):
         func = opt(func)
     return func
@@ -55,13 +85,19 @@ def run_options(func: F) -> F:
 def output_options(func: F) -> F:
     """``--report DIR``, ``--json``, ``--no-progress`` (``--save``/``--viewer`` come separately)."""
     options = [
-        click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path),
-                     default=None, metavar="DIR",
-                     help="Write report.md and its SVG pictures to DIR."),
-        click.option("--json", "as_json", is_flag=True,
-                     help="Print the results as JSON instead of a table."),
+        click.option(
+            "--report",
+            "report_dir",
+            type=click.Path(file_okay=False, path_type=Path),
+            default=None,
+            metavar="DIR",
+            help="Write report.md and its SVG pictures to DIR.",
+        ),
+        click.option(
+            "--json", "as_json", is_flag=True, help="Print the results as JSON instead of a table."
+        ),
         click.option("--no-progress", is_flag=True, help="No progress lines on standard error."),
-    ]  # fmt: skip
+    ]
     for opt in reversed(options):
         func = opt(func)
     return func
@@ -100,9 +136,12 @@ def show(findings: Findings, as_json: bool, lines: list[str], extra: dict[str, A
 
 
 def save_outputs(
-    findings: Findings, report_dir: Path | None, save_path: Path | None, viewer: bool,
+    findings: Findings,
+    report_dir: Path | None,
+    save_path: Path | None,
+    viewer: bool,
     params_text: str | None = None,
-) -> None:  # fmt: skip
+) -> None:
     """The report directory and the Rerun recording, when asked for."""
     from eccbridge.studies.identify.report import write_report
 
@@ -112,8 +151,7 @@ def save_outputs(
     if save_path is not None or viewer:
         from eccbridge.studies.identify.recording import log_overlay
 
-        columns = open_recording(save_path, viewer, {"command": findings.title,
-                                                     **findings.meta})  # fmt: skip
+        columns = open_recording(save_path, viewer, {"command": findings.title, **findings.meta})
         try:
             if columns is not None:
                 log_overlay(columns, findings.overlay)

@@ -77,18 +77,17 @@ class FitOutcome:
         head = [
             f"# Parameters of the {self.model} model fitted to {source} by eccbridge fit.",
             "# 95 % intervals: "
-            + ", ".join(f"{n} [{r.low:.6g}, {r.high:.6g}]" for n, r in rows.items()
-                        if r.status == "fitted"),
-        ]  # fmt: skip
+            + ", ".join(
+                f"{n} [{r.low:.6g}, {r.high:.6g}]" for n, r in rows.items() if r.status == "fitted"
+            ),
+        ]
         body = [f"{k} = {v!r}" for k, v in self.values.items()]
         return "\n".join(head + body) + "\n"
 
 
 def _given(params: object, defaults: object, names: Mapping[str, object]) -> dict[str, float]:
     return {
-        n: float(getattr(params, n))
-        for n in names
-        if getattr(params, n) != getattr(defaults, n)
+        n: float(getattr(params, n)) for n in names if getattr(params, n) != getattr(defaults, n)
     }
 
 
@@ -105,19 +104,31 @@ def fit_run(
     if model == "line":
         base = line_params(params_file, items)
         lr: LineFitResult = fit_line(run, base, names, progress=progress)
-        ov = Overlay(run, lr.model_phi_rad, lr.model_omega_rad_s, lr.model_x_m, "line model, fitted")
-        findings = Findings("eccbridge fit (line model)", ov, rows_of(lr.estimates),
-                            checks_of(lr.checks), list(lr.notes))  # fmt: skip
+        ov = Overlay(
+            run, lr.model_phi_rad, lr.model_omega_rad_s, lr.model_x_m, "line model, fitted"
+        )
+        findings = Findings(
+            "eccbridge fit (line model)",
+            ov,
+            rows_of(lr.estimates),
+            checks_of(lr.checks),
+            list(lr.notes),
+        )
         values = {n: float(getattr(lr.params, n)) for n in names}
-        values.update({k: v for k, v in _given(base, Params(), dict.fromkeys(Params.names())).items()
-                       if k not in values})  # fmt: skip
+        given = _given(base, Params(), dict.fromkeys(Params.names()))
+        values.update({k: v for k, v in given.items() if k not in values})
         return FitOutcome(findings, values, model, lr.simulations)
     base_p = planar_params(params_file, items)
     pr: PlanarFitResult = fit_planar(run, base_p, names, progress=progress)
     ov = Overlay(run, pr.model_phi_rad, pr.model_omega_rad_s, pr.model_x_m, "planar model, fitted")
-    findings = Findings("eccbridge fit (planar model)", ov, rows_of(pr.estimates),
-                        checks_of(pr.checks), list(pr.notes))  # fmt: skip
+    findings = Findings(
+        "eccbridge fit (planar model)",
+        ov,
+        rows_of(pr.estimates),
+        checks_of(pr.checks),
+        list(pr.notes),
+    )
     values = {n: float(getattr(pr.params, n)) for n in names}
-    values.update({k: v for k, v in _given(base_p, PlanarParams(), PLANAR_SPEC).items()
-                   if k not in values})  # fmt: skip
+    given = _given(base_p, PlanarParams(), PLANAR_SPEC)
+    values.update({k: v for k, v in given.items() if k not in values})
     return FitOutcome(findings, values, model, pr.simulations)

@@ -116,8 +116,9 @@ def compare_run(run: RunData, params: Params, drive: str = "duty") -> Comparison
         phi0 = float(run.angle_rad()[0])
         pr = sh.simulate(params, [np.array([phi0, 0.0])])
         failed = pr.failed[0] if pr.failed else None
-        ov = Overlay(run, pr.phi_rad, pr.omega_rad_s, pr.x_pose_m + x0,
-                     "line model, driven by the duty")  # fmt: skip
+        ov = Overlay(
+            run, pr.phi_rad, pr.omega_rad_s, pr.x_pose_m + x0, "line model, driven by the duty"
+        )
         return Comparison(ov, drive, params, failed)
     motion = EncoderMotion(t, run.angle_rad())
     rig = PrescribedRig(params, motion, RigState(float(t[0]), x0))

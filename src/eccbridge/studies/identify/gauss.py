@@ -66,7 +66,10 @@ class Normal:
 
     def locals_for(self, dg: FloatArray) -> list[FloatArray]:
         """Each block's best local step once the globals move by ``dg``."""
-        return [-(inv @ (gl + hlg @ dg)) for inv, hlg, gl in zip(self.inv_ll, self.h_lg, self.g_l)]
+        return [
+            -(inv @ (gl + hlg @ dg))
+            for inv, hlg, gl in zip(self.inv_ll, self.h_lg, self.g_l, strict=True)
+        ]
 
     def locals_following(self, dg: FloatArray) -> list[FloatArray]:
         """How each block's locals follow a move ``dg`` of the globals (no step of their own)."""
@@ -82,7 +85,7 @@ class Normal:
     def covariance(self) -> FloatArray:
         """Covariance of the globals for unit residual variance (inverse of S)."""
         try:
-            cov: FloatArray = np.linalg.inv(self.s)
+            cov: FloatArray = np.asarray(np.linalg.inv(self.s), dtype=np.float64)
         except np.linalg.LinAlgError:
             cov = np.full_like(self.s, np.inf)
         return cov
@@ -130,7 +133,9 @@ def normal_equations(
     for i in fixed:
         s[i, i] = 1.0
     b = jg.T @ r
-    inv_ll, h_lg, g_l = [], [], []
+    inv_ll: list[FloatArray] = []
+    h_lg: list[FloatArray] = []
+    g_l: list[FloatArray] = []
     for blk in blocks:
         jl = blk.jac
         jgb = jg[blk.rows]
@@ -138,9 +143,9 @@ def normal_equations(
         h_ll = jl.T @ jl
         h_ll[np.diag_indices_from(h_ll)] *= 1.0 + damping
         try:
-            inv = np.linalg.inv(h_ll)
+            inv = np.asarray(np.linalg.inv(h_ll), dtype=np.float64)
         except np.linalg.LinAlgError:
-            inv = np.linalg.pinv(h_ll)
+            inv = np.asarray(np.linalg.pinv(h_ll), dtype=np.float64)
         hlg = jl.T @ jgb
         gl = jl.T @ rb
         s = s - hlg.T @ inv @ hlg

@@ -17,6 +17,7 @@ Three stages, each started from the one before:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
 from .stick import position_noise_m, still_noise_m, still_runs
-from .wheel import MotorFit, Phase, WheelConstants, fit_motor, quantised_residual, slow_readings
+from .wheel import Phase, WheelConstants, fit_motor, quantised_residual, slow_readings
 
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
 MODEL_RATE_HZ = 125.0
@@ -243,9 +244,13 @@ class ShootingProblem:
         for j, (a, b, c) in enumerate(self.layout):
             rows = self.phi_rows[j]
             if self.use_phi:
-                r[a:b] = quantised_residual(pr.phi_rad[rows], self.run.counts0[rows],
-                                            self.run.resolution_rad, self.slow[j],
-                                            self.sigma_phi)  # fmt: skip
+                r[a:b] = quantised_residual(
+                    pr.phi_rad[rows],
+                    self.run.counts0[rows],
+                    self.run.resolution_rad,
+                    self.slow[j],
+                    self.sigma_phi,
+                )
             else:
                 r[a:b] = 0.0
             seg = self.sh.segments[j]
@@ -287,7 +292,9 @@ class ShootingProblem:
         blocks = []
         for j, (a, _b, c) in enumerate(self.layout):
             m = loc[j].size
-            blocks.append(Block(np.arange(a, c), np.stack([cols[k][a:c] for k in range(m)], axis=1)))
+            blocks.append(
+                Block(np.arange(a, c), np.stack([cols[k][a:c] for k in range(m)], axis=1))
+            )
         return jg, blocks
 
 
@@ -404,9 +411,10 @@ def choose_change_ticks(
     states re-fitted (:func:`refine_locals`), and their chi2 compared. A shifted torque step
     changes the motion about linearly in the shift, so chi2 is about quadratic in it: with
     more than :data:`EXHAUSTIVE_TICKS` candidates (telemetry slower than 170 Hz) the ends and
-    the middle are tried and the parabola's vertex (with its neighbours) decides. A change with hardly any data after it in its segment is
-    left alone; ``only_poor`` leaves alone every change whose segments already fit (chi2 per
-    residual below 1.5). ``loc`` is updated to the chosen ticks' start states.
+    the middle are tried and the parabola's vertex (with its neighbours) decides. A change
+    with hardly any data after it in its segment is left alone; ``only_poor`` leaves alone
+    every change whose segments already fit (chi2 per residual below 1.5). ``loc`` is updated
+    to the chosen ticks' start states.
     """
     sh = problem.sh
     base = problem.predict(g, loc)
@@ -421,42 +429,20 @@ def choose_change_ticks(
             continue
         lo, hi = change.candidates_s[0], change.candidates_s[-1]
         which = [j for j, seg in enumerate(sh.segments) if seg.t0_s < hi and seg.t1_s >= lo]
-        after = sum(_rows_after(problem, j, lo) for j in which)
-        if not which or after <= 3:
+        if not which or sum(_rows_after(problem, j, lo) for j in which) <= 3:
             continue
-        rows = np.concatenate([np.arange(problem.layout[j][0], problem.layout[j][2]) for j in which])
+        rows = np.concatenate(
+            [np.arange(problem.layout[j][0], problem.layout[j][2]) for j in which]
+        )
         if only_poor and float(np.mean(r_all[rows] ** 2)) < 1.5:
             continue
         original = sh.schedule
         tried: dict[int, tuple[float, list[FloatArray], Prediction]] = {}
-
-        def trial(k: int) -> float:
-            if k not in tried:
-                sh.schedule = original.with_choice(ci, k)
-                states = list(loc)
-                pr = sh.simulate(params, states, which=which, previous=base)
-                for j in which:
-                    pr = refine_locals(problem, params, states, j, pr)
-                r = problem.residuals_of(pr)[rows]
-                c = float(r @ r)
-                tried[k] = (c if math.isfinite(c) else math.inf, states, pr)
-            return tried[k][0]
-
-        if n <= EXHAUSTIVE_TICKS:
-            for k in range(n):
-                trial(k)
-        else:
-            ks = (0, (n - 1) // 2, n - 1)
-            cs = [trial(k) for k in ks]
-            denom = (ks[1] - ks[0]) * (cs[1] - cs[2]) - (ks[1] - ks[2]) * (cs[1] - cs[0])
-            if denom > 0.0 and all(math.isfinite(c) for c in cs):
-                num = (ks[1] - ks[0]) ** 2 * (cs[1] - cs[2]) - (ks[1] - ks[2]) ** 2 * (cs[1] - cs[0])
-                v = round(ks[1] - 0.5 * num / denom)
-            else:
-                v = ks[int(np.argmin(cs))]
-            for k in (v - 1, v, v + 1):
-                if 0 <= k < n:
-                    trial(k)
+        cost = functools.partial(
+            _tick_cost, problem, params, loc, which, rows, base, original, ci, tried
+        )
+        for k in _candidates(n, cost):
+            cost(k)
         best = min(tried, key=lambda k: tried[k][0])
         if not math.isfinite(tried[best][0]):
             sh.schedule = original
@@ -466,6 +452,47 @@ def choose_change_ticks(
         base = tried[best][2]
         moved += best != change.choice
     return moved
+
+
+def _candidates(n: int, cost: Callable[[int], float]) -> list[int]:
+    """The candidate ticks to try: all of a few, else a parabola's vertex and its neighbours."""
+    if n <= EXHAUSTIVE_TICKS:
+        return list(range(n))
+    ks = (0, (n - 1) // 2, n - 1)
+    cs = [cost(k) for k in ks]
+    denom = (ks[1] - ks[0]) * (cs[1] - cs[2]) - (ks[1] - ks[2]) * (cs[1] - cs[0])
+    if denom > 0.0 and all(math.isfinite(c) for c in cs):
+        num = (ks[1] - ks[0]) ** 2 * (cs[1] - cs[2]) - (ks[1] - ks[2]) ** 2 * (cs[1] - cs[0])
+        v = round(ks[1] - 0.5 * num / denom)
+    else:
+        v = ks[int(np.argmin(cs))]
+    return [k for k in (v - 1, v, v + 1) if 0 <= k < n]
+
+
+def _tick_cost(
+    problem: ShootingProblem,
+    params: Params,
+    loc: Sequence[FloatArray],
+    which: Sequence[int],
+    rows: np.ndarray,
+    base: Prediction,
+    original: DutySchedule,
+    change: int,
+    tried: dict[int, tuple[float, list[FloatArray], Prediction]],
+    k: int,
+) -> float:
+    """chi2 of the segments ``which`` with the change on candidate k (memoised in ``tried``)."""
+    if k not in tried:
+        sh = problem.sh
+        sh.schedule = original.with_choice(change, k)
+        states = list(loc)
+        pr = sh.simulate(params, states, which=which, previous=base)
+        for j in which:
+            pr = refine_locals(problem, params, states, j, pr)
+        r = problem.residuals_of(pr)[rows]
+        c = float(r @ r)
+        tried[k] = (c if math.isfinite(c) else math.inf, states, pr)
+    return tried[k][0]
 
 
 def _rows_after(problem: ShootingProblem, j: int, t_s: float) -> int:
@@ -545,23 +572,29 @@ def resegment(
     milliseconds of a slide after a duty step, the slow tail of a slide that the position
     noise hid) faster than ``merge_v_m_s``, the segment is merged into the one before (a model
     still being fitted ends its slides a little early or late: hence the threshold). Then
-    :func:`split_long`.
-    Returns the new problem, its start states, and what was done ("" when nothing).
+    :func:`split_long`. Returns the new problem, its start states, and what was done ("" when
+    nothing).
     """
-    run, sh = problem.run, problem.sh
+    run = problem.run
     pose = run.pose
     assert pose is not None
     pr = problem.predict(g, loc)
     if pr is None:
         return problem, list(loc), ""
-    keep = [0] + [j for j in range(1, len(problem.segments))
-                  if problem.segments[j].moving
-                  or _arrives_at_rest(pr.end_states[j - 1], merge_v_m_s)]  # fmt: skip
+    keep = [0] + [
+        j
+        for j in range(1, len(problem.segments))
+        if problem.segments[j].moving or _arrives_at_rest(pr.end_states[j - 1], merge_v_m_s)
+    ]
     said = []
     if len(keep) < len(problem.segments):
         said.append(f"{len(problem.segments) - len(keep)} rests merged (the model slides there)")
-        segs = segments_from(run.t_s, pose.t_s, [problem.segments[j].r0 for j in keep],
-                             [problem.segments[j].moving for j in keep])  # fmt: skip
+        segs = segments_from(
+            run.t_s,
+            pose.t_s,
+            [problem.segments[j].r0 for j in keep],
+            [problem.segments[j].moving for j in keep],
+        )
         loc = [loc[j] for j in keep]
         problem = _rebuilt(problem, segs)
         pr = problem.predict(g, loc)
@@ -571,8 +604,9 @@ def resegment(
     if cut is not None:
         starts, moving, states = cut
         order = np.argsort(starts)
-        segs = segments_from(run.t_s, pose.t_s, [starts[i] for i in order],
-                             [moving[i] for i in order])  # fmt: skip
+        segs = segments_from(
+            run.t_s, pose.t_s, [starts[i] for i in order], [moving[i] for i in order]
+        )
         problem = _rebuilt(problem, segs)
         loc = start_moving_pieces(problem, g, [states[int(i)] for i in order])
         said.append(f"long slides cut: {len(segs)} segments")
@@ -586,10 +620,15 @@ def _arrives_at_rest(end: tuple[float, float, float] | None, v_m_s: float) -> bo
 def _rebuilt(problem: ShootingProblem, segs: list[Segment]) -> ShootingProblem:
     sh = problem.sh
     stride = max(1, round(sh.h_s / float(np.median(np.diff(sh.t_rows)))))
-    new = ShootingProblem(problem.run, LineShooting(sh.t_rows, sh.t_pose, sh.schedule, segs,
-                                                    stride=stride),
-                          problem.base, problem.names, problem.sigma_phi, problem.sigma_x,
-                          counter=problem.counter)  # fmt: skip
+    new = ShootingProblem(
+        problem.run,
+        LineShooting(sh.t_rows, sh.t_pose, sh.schedule, segs, stride=stride),
+        problem.base,
+        problem.names,
+        problem.sigma_phi,
+        problem.sigma_x,
+        counter=problem.counter,
+    )
     return new
 
 
@@ -618,10 +657,15 @@ def fit_line(
     if turned < 8:
         raise UsageError(f"no motion in {run.path}: wheel 0's encoder moved {turned} counts")
     if not np.any(run.duty0 != 0.0):
-        other = "" if run.duty1 is None or not np.any(run.duty1 != 0.0) else (
-            "; it drives wheel 1 (fit it with --model planar)")  # fmt: skip
-        raise UsageError(f"no motion of wheel 0 in {run.path}: its duty is 0 throughout, and "
-                         f"the line model needs a run of the longitudinal wheel{other}")  # fmt: skip
+        other = (
+            ""
+            if run.duty1 is None or not np.any(run.duty1 != 0.0)
+            else ("; it drives wheel 1 (fit it with --model planar)")
+        )
+        raise UsageError(
+            f"no motion of wheel 0 in {run.path}: its duty is 0 throughout, and "
+            f"the line model needs a run of the longitudinal wheel{other}"
+        )
     sigma_phi = run.resolution_rad / math.sqrt(12.0)
     checks: list[Check] = []
     notes: list[str] = []
@@ -640,34 +684,56 @@ def fit_line(
     phases = stick_phases(run, schedule, intervals)
     wc = wheel_constants(base)
     say(f"motor: {len(phases)} stick phases")
-    motor, mproblem, msol = fit_motor(
-        run.t_s, run.angle_rad(), run.counts0, phases, wc, sigma_phi
+    motor, mproblem, msol = fit_motor(run.t_s, run.angle_rad(), run.counts0, phases, wc, sigma_phi)
+    checks.append(
+        _rms_check(
+            "wheel angle in the stick phases",
+            motor.rms_ratio,
+            "mrad",
+            sigma_phi * 1e3,
+            "the wheel's own equation does not hold while the "
+            "case sticks (a wheel slipping on its shaft, or a motor that is not "
+            "the straight line of eq. 4)",
+        )
     )
-    checks.append(_rms_check("wheel angle in the stick phases", motor.rms_ratio, "mrad",
-                             sigma_phi * 1e3, "the wheel's own equation does not hold while the "
-                             "case sticks (a wheel slipping on its shaft, or a motor that is not "
-                             "the straight line of eq. 4)"))  # fmt: skip
     params = base
     hopeless = motor.rms_ratio > HOPELESS_RMS or not (motor.m0_n_m > 0.0 and motor.k_n_m_s >= 0.0)
     for name, value in (("M0_n_m", motor.m0_n_m), ("k_n_m_s", motor.k_n_m_s)):
         if name in names and not hopeless:
             params = params.with_values({name: value})
     if hopeless:
-        notes.append("the wheel's equation fails so badly in the stick phases that the "
-                     "friction was not fitted")  # fmt: skip
+        notes.append(
+            "the wheel's equation fails so badly in the stick phases that the "
+            "friction was not fitted"
+        )
     if "mu" not in names or hopeless:
-        estimates = [_interval(mproblem, msol, name, ("M0_n_m", "k_n_m_s"), base, say)
-                     for name in LINE_FITTABLE]  # fmt: skip
+        estimates = [
+            _interval(mproblem, msol, name, ("M0_n_m", "k_n_m_s"), base, say)
+            for name in LINE_FITTABLE
+        ]
         if hopeless:
             estimates = [_unexplained(e) for e in estimates]
         estimates = [e if e.name in names else _fixed(e.name, base) for e in estimates]
         if "mu" in names:
-            estimates[0] = Estimate("mu", base.mu, -math.inf, math.inf, "-",
-                                    "not identified: the motor stage failed")  # fmt: skip
+            estimates[0] = Estimate(
+                "mu", base.mu, -math.inf, math.inf, "-", "not identified: the motor stage failed"
+            )
         nan = np.full(run.t_s.size, np.nan)
         no_x = np.full(0 if pose is None else pose.t_s.size, np.nan)
-        return LineFitResult(run, params, estimates, checks, sigma_x, sigma_phi, msol.converged,
-                             nan, nan, no_x, nan, notes=notes)  # fmt: skip
+        return LineFitResult(
+            run,
+            params,
+            estimates,
+            checks,
+            sigma_x,
+            sigma_phi,
+            msol.converged,
+            nan,
+            nan,
+            no_x,
+            nan,
+            notes=notes,
+        )
 
     # ---------------------------------------------------------------- stage 2: mu alone
     assert pose is not None
@@ -691,9 +757,13 @@ def fit_line(
     params = params.with_values({"mu": mu1})
     g0 = np.array([getattr(params, n) for n in names])
     problem = ShootingProblem(
-        run, LineShooting(run.t_s, pose.t_s, schedule, segs, stride=stride), params, names,
-        sigma_phi, sigma_x,
-    )  # fmt: skip
+        run,
+        LineShooting(run.t_s, pose.t_s, schedule, segs, stride=stride),
+        params,
+        names,
+        sigma_phi,
+        sigma_x,
+    )
     moved = choose_change_ticks(problem, g0, loc)
     if moved:
         say(f"duty changes placed on their control ticks ({moved} moved)")
@@ -720,8 +790,15 @@ def fit_line(
     assert pr is not None
     checks += residual_checks(problem, sol)
     if pr.failed:
-        checks.append(Check("segments the model could not run", len(pr.failed), 0, False,
-                            f"the model failed in {len(pr.failed)} segments: {pr.failed[0]}"))  # fmt: skip
+        checks.append(
+            Check(
+                "segments the model could not run",
+                len(pr.failed),
+                0,
+                False,
+                f"the model failed in {len(pr.failed)} segments: {pr.failed[0]}",
+            )
+        )
     return LineFitResult(
         run=run,
         params=problem.params_for(sol.g),
@@ -743,8 +820,14 @@ def fit_line(
 def _unexplained(e: Estimate) -> Estimate:
     if e.status == "fixed":
         return e
-    return Estimate(e.name, e.value, -math.inf, math.inf, e.unit,
-                    "not identified: the model does not explain the run")  # fmt: skip
+    return Estimate(
+        e.name,
+        e.value,
+        -math.inf,
+        math.inf,
+        e.unit,
+        "not identified: the model does not explain the run",
+    )
 
 
 def _fixed(name: str, base: Params) -> Estimate:
@@ -795,23 +878,40 @@ def sideways_checks(run: RunData) -> list[Check]:
     out = []
     if pose.y_m is not None:
         span = _drift(pose.t_s, pose.y_m)
-        out.append(Check("sideways travel (m)", span, SIDEWAYS_LIMIT_M, span <= SIDEWAYS_LIMIT_M,
-                         f"the body moved {span * 1e3:.1f} mm sideways (y): the line model "
-                         "moves along x only (fit a run of the longitudinal wheel, or use "
-                         "--model planar)"))  # fmt: skip
+        out.append(
+            Check(
+                "sideways travel (m)",
+                span,
+                SIDEWAYS_LIMIT_M,
+                span <= SIDEWAYS_LIMIT_M,
+                f"the body moved {span * 1e3:.1f} mm sideways (y): the line model "
+                "moves along x only (fit a run of the longitudinal wheel, or use "
+                "--model planar)",
+            )
+        )
     if pose.theta_rad is not None:
         span = _drift(pose.t_s, pose.theta_rad)
-        out.append(Check("heading change (rad)", span, TURN_LIMIT_RAD, span <= TURN_LIMIT_RAD,
-                         f"the body turned by {math.degrees(span):.1f} deg: the line model does "
-                         "not turn (use --model planar)"))  # fmt: skip
+        out.append(
+            Check(
+                "heading change (rad)",
+                span,
+                TURN_LIMIT_RAD,
+                span <= TURN_LIMIT_RAD,
+                f"the body turned by {math.degrees(span):.1f} deg: the line model does "
+                "not turn (use --model planar)",
+            )
+        )
     return out
 
 
 def _rms_check(what: str, rms: float, unit: str, noise: float, meaning: str) -> Check:
     return Check(
-        f"{what}: residual RMS / noise", rms, RMS_LIMIT, rms <= RMS_LIMIT,
+        f"{what}: residual RMS / noise",
+        rms,
+        RMS_LIMIT,
+        rms <= RMS_LIMIT,
         f"{meaning}: residual RMS {rms:.1f} times the noise of {noise:.3g} {unit}",
-    )  # fmt: skip
+    )
 
 
 def residual_checks(problem: ShootingProblem, sol: Solution) -> list[Check]:
@@ -820,11 +920,21 @@ def residual_checks(problem: ShootingProblem, sol: Solution) -> list[Check]:
     x = np.concatenate([sol.r[b:c] for _a, b, c in problem.layout])
     out = []
     for part, what, unit, noise, meaning in (
-        (phi, "wheel angle", "mrad", problem.sigma_phi * 1e3,
-         "the model does not explain the wheel's motion"),
-        (x, "position", "mm", problem.sigma_x * 1e3,
-         "the model does not explain the body's motion"),
-    ):  # fmt: skip
+        (
+            phi,
+            "wheel angle",
+            "mrad",
+            problem.sigma_phi * 1e3,
+            "the model does not explain the wheel's motion",
+        ),
+        (
+            x,
+            "position",
+            "mm",
+            problem.sigma_x * 1e3,
+            "the model does not explain the body's motion",
+        ),
+    ):
         if part.size:
             out.append(_rms_check(what, float(np.sqrt(np.mean(part * part))), unit, noise, meaning))
     return out

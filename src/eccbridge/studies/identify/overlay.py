@@ -8,6 +8,7 @@ numbers of ``eccbridge compare`` (RMS and final position difference).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -77,7 +78,7 @@ def revolutions(ov: Overlay) -> list[Revolution]:
             marks.append(i)
     tp, xm, xo = ov.t_pose_s, ov.x_meas_m, ov.model_x_m
     out = []
-    for k, (a, b) in enumerate(zip(marks[:-1], marks[1:], strict=True)):
+    for k, (a, b) in enumerate(itertools.pairwise(marks)):
         ta, tb = float(t[a]), float(t[b])
         meas = _at(tp, xm, tb) - _at(tp, xm, ta)
         model = _at(tp, xo, tb) - _at(tp, xo, ta)

@@ -100,8 +100,11 @@ class PlanarProblem:
         dt = float(np.median(np.diff(t)))
         self.stride = max(1, int(1.0 / (MODEL_RATE_HZ * dt)))
         self.segments: list[Segment] = segments_from(t, None, starts)
-        self.turning = [w for w, c in ((0, run.counts0), (1, run.counts1))
-                        if c is not None and int(np.ptp(c)) >= 8]  # fmt: skip
+        self.turning = [
+            w
+            for w, c in ((0, run.counts0), (1, run.counts1))
+            if c is not None and int(np.ptp(c)) >= 8
+        ]
         self.angles = {w: run.angle_rad(w) for w in (0, 1) if (w == 0 or run.counts1 is not None)}
         s1 = DutySchedule.from_rows(t, run.duty1) if run.duty1 is not None else None
         self.schedules = (DutySchedule.from_rows(t, run.duty0), s1)
@@ -135,8 +138,20 @@ class PlanarProblem:
         oms = [0.0, 0.0]
         for k, w in enumerate(self.turning):
             phis[w], oms[w] = float(start[2 * k]), float(start[2 * k + 1])
-        state = PlanarState(seg.t0_s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                            phis[0], oms[0], phis[1], oms[1], PlanarMode.STICK)  # fmt: skip
+        state = PlanarState(
+            seg.t0_s,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            phis[0],
+            oms[0],
+            phis[1],
+            oms[1],
+            PlanarMode.STICK,
+        )
         rig = PlanarRig(params, state, max_steps=MAX_STEPS)
         rows = self.rows[j]
         out = np.full((rows.size, 6), np.nan)
@@ -250,8 +265,10 @@ def _still_intervals(run: RunData, sigma_xy: float, sigma_th: float) -> list[tup
     """Where x, y and the heading are all still."""
     pose = run.pose
     assert pose is not None and pose.y_m is not None and pose.theta_rad is not None
-    sets = [still_runs(pose.t_s, v, s) for v, s in ((pose.x_m, sigma_xy), (pose.y_m, sigma_xy),
-                                                    (pose.theta_rad, sigma_th))]  # fmt: skip
+    sets = [
+        still_runs(pose.t_s, v, s)
+        for v, s in ((pose.x_m, sigma_xy), (pose.y_m, sigma_xy), (pose.theta_rad, sigma_th))
+    ]
     out = sets[0]
     for other in sets[1:]:
         out = [(max(a, c), min(b, d)) for a, b in out for c, d in other if min(b, d) > max(a, c)]
@@ -324,8 +341,14 @@ def fit_planar(
         grid = [float(v) for v in np.geomspace(MU_GRID[0], MU_GRID[1], MU_GRID[2])]
         costs = [cost(v) for v in grid]
         i = int(np.argmin(costs))
-        mu = brent_minimum(cost, grid[max(0, i - 1)], grid[min(len(grid) - 1, i + 1)],
-                           grid[i], costs[i], rel_tol=2e-3)  # fmt: skip
+        mu = brent_minimum(
+            cost,
+            grid[max(0, i - 1)],
+            grid[min(len(grid) - 1, i + 1)],
+            grid[i],
+            costs[i],
+            rel_tol=2e-3,
+        )
         params = params.with_values(mu=mu)
         say(f"friction alone: mu = {mu:.5f} ({search.simulations} simulations)")
     problem = PlanarProblem(run, params, names, starts, sigmas)
@@ -347,8 +370,8 @@ def fit_planar(
     assert sims is not None
     r = problem.residuals_of(sims)
     checks = _checks(problem, r, sigmas)
-    n = run.t_s.size
-    phi, om = np.full(n, np.nan), np.full(n, np.nan)
+    n_rows = run.t_s.size
+    phi, om = np.full(n_rows, np.nan), np.full(n_rows, np.nan)
     xs, ys, ths = (np.full(pose.t_s.size, np.nan) for _ in range(3))
     for j, sim in enumerate(sims):
         rows = problem.rows[j]
@@ -358,11 +381,25 @@ def fit_planar(
         on = problem.pose_of_row[rows] >= 0
         q = problem.pose_of_row[rows[on]]
         xs[q], ys[q], ths[q] = x[on], y[on], th[on]
-    return PlanarFitResult(run, problem.params_for(sol.g), estimates, checks, sol.converged,
-                           phi, om, xs, ys, ths, problem.simulations, notes)  # fmt: skip
+    return PlanarFitResult(
+        run,
+        problem.params_for(sol.g),
+        estimates,
+        checks,
+        sol.converged,
+        phi,
+        om,
+        xs,
+        ys,
+        ths,
+        problem.simulations,
+        notes,
+    )
 
 
-def _checks(problem: PlanarProblem, r: FloatArray, sigmas: tuple[float, float, float]) -> list[Check]:
+def _checks(
+    problem: PlanarProblem, r: FloatArray, sigmas: tuple[float, float, float]
+) -> list[Check]:
     parts: dict[str, list[FloatArray]] = {"wheel angle": [], "position": [], "heading": []}
     for j, (a, _b) in enumerate(problem.layout):
         n_ang = len(problem.turning) * problem.rows[j].size
@@ -370,15 +407,25 @@ def _checks(problem: PlanarProblem, r: FloatArray, sigmas: tuple[float, float, f
         parts["wheel angle"].append(r[a : a + n_ang])
         parts["position"].append(r[a + n_ang : a + n_ang + 2 * n_p])
         parts["heading"].append(r[a + n_ang + 2 * n_p : a + n_ang + 3 * n_p])
-    units = {"wheel angle": ("mrad", sigmas[0] * 1e3), "position": ("mm", sigmas[1] * 1e3),
-             "heading": ("mrad", sigmas[2] * 1e3)}  # fmt: skip
+    units = {
+        "wheel angle": ("mrad", sigmas[0] * 1e3),
+        "position": ("mm", sigmas[1] * 1e3),
+        "heading": ("mrad", sigmas[2] * 1e3),
+    }
     out = []
     for what, chunks in parts.items():
         v = np.concatenate(chunks) if chunks else np.zeros(0)
         rms = float(np.sqrt(np.nanmean(v * v))) if v.size else 0.0
         unit, noise = units[what]
         ok = bool(math.isfinite(rms) and rms <= RMS_LIMIT)
-        out.append(Check(f"{what}: residual RMS / noise", rms, RMS_LIMIT, ok,
-                         f"the planar model does not explain the {what}: residual RMS {rms:.1f} "
-                         f"times the noise of {noise:.3g} {unit}"))  # fmt: skip
+        out.append(
+            Check(
+                f"{what}: residual RMS / noise",
+                rms,
+                RMS_LIMIT,
+                ok,
+                f"the planar model does not explain the {what}: residual RMS {rms:.1f} "
+                f"times the noise of {noise:.3g} {unit}",
+            )
+        )
     return out

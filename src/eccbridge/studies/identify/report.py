@@ -96,10 +96,16 @@ def to_json(f: Findings, extra: Mapping[str, Any] | None = None) -> dict[str, An
         "title": f.title,
         "run": f.overlay.run.path,
         "parameters": [
-            {"name": r.name, "value": num(r.value), "low": num(r.low), "high": num(r.high),
-             "unit": r.unit, "status": r.status}
+            {
+                "name": r.name,
+                "value": num(r.value),
+                "low": num(r.low),
+                "high": num(r.high),
+                "unit": r.unit,
+                "status": r.status,
+            }
             for r in f.rows
-        ],  # fmt: skip
+        ],
         "checks": [
             {"name": n, "value": num(v), "limit": num(lim), "passed": ok, "meaning": text}
             for n, v, lim, ok, text in f.checks
@@ -160,9 +166,11 @@ def pictures(f: Findings) -> dict[str, str]:
         ox, oy = _decimate(tp, xo)
         out["displacement.svg"] = line_plot(
             [Series("measured", mx, my, MEASURED, 1.0), Series(ov.label, ox, oy, MODEL, 1.6)],
-            title="Body displacement (as the paper's Fig. 8)", xlabel="t (s)",
-            ylabel="x (mm)", legend="upper left",
-        )  # fmt: skip
+            title="Body displacement (as the paper's Fig. 8)",
+            xlabel="t (s)",
+            ylabel="x (mm)",
+            legend="upper left",
+        )
         win = typical_revolution(ov)
         if win is not None:
             t0, t1 = win
@@ -170,30 +178,48 @@ def pictures(f: Findings) -> dict[str, str]:
             m = (tp >= t0 - span / 3) & (tp <= t0 + span)
             if np.count_nonzero(m) > 2:
                 out["displacement-zoom.svg"] = line_plot(
-                    [Series("measured", tp[m].tolist(), xm[m].tolist(), MEASURED, 1.0,
-                            markers=True),
-                     Series(ov.label, tp[m].tolist(), xo[m].tolist(), MODEL, 1.8)],
-                    title="Body displacement over three revolutions", xlabel="t (s)",
-                    ylabel="x (mm)", legend="upper left",
-                )  # fmt: skip
+                    [
+                        Series(
+                            "measured", tp[m].tolist(), xm[m].tolist(), MEASURED, 1.0, markers=True
+                        ),
+                        Series(ov.label, tp[m].tolist(), xo[m].tolist(), MODEL, 1.8),
+                    ],
+                    title="Body displacement over three revolutions",
+                    xlabel="t (s)",
+                    ylabel="x (mm)",
+                    legend="upper left",
+                )
         res = xm - xo
         rx, ry = _decimate(tp, res)
         out["residuals.svg"] = line_plot(
             [Series("measured - model", rx, ry, "#1f77b4", 1.0)],
-            title="Position residual", xlabel="t (s)", ylabel="x measured - model (mm)",
+            title="Position residual",
+            xlabel="t (s)",
+            ylabel="x measured - model (mm)",
             legend="upper left",
-        )  # fmt: skip
+        )
     revs = revolutions(ov)
     if revs:
         idx = [float(r.index) for r in revs]
         out["per-revolution.svg"] = line_plot(
-            [Series("measured", idx, [r.step_meas_m * 1e3 for r in revs], MEASURED, 1.0,
-                    markers=True),
-             Series(ov.label, idx, [r.step_model_m * 1e3 for r in revs], MODEL, 1.6,
-                    markers=True)],
-            title="Displacement per wheel revolution", xlabel="revolution of wheel 0",
-            ylabel="step (mm)", legend="upper left",
-        )  # fmt: skip
+            [
+                Series(
+                    "measured",
+                    idx,
+                    [r.step_meas_m * 1e3 for r in revs],
+                    MEASURED,
+                    1.0,
+                    markers=True,
+                ),
+                Series(
+                    ov.label, idx, [r.step_model_m * 1e3 for r in revs], MODEL, 1.6, markers=True
+                ),
+            ],
+            title="Displacement per wheel revolution",
+            xlabel="revolution of wheel 0",
+            ylabel="step (mm)",
+            legend="upper left",
+        )
     win = typical_revolution(ov)
     if win is not None:
         t = ov.run.t_s
@@ -208,9 +234,12 @@ def pictures(f: Findings) -> dict[str, str]:
         if np.count_nonzero(mo) > 1:
             series.append(Series(ov.label, ang[mo].tolist(), wo[mo].tolist(), MODEL, 1.6))
         out["wheel-speed.svg"] = line_plot(
-            series, title=f"Wheel speed over one revolution (t = {t0:.2f} to {t1:.2f} s)",
-            xlabel="wheel angle turned (deg)", ylabel="|omega| (rad/s)", legend="lower right",
-        )  # fmt: skip
+            series,
+            title=f"Wheel speed over one revolution (t = {t0:.2f} to {t1:.2f} s)",
+            xlabel="wheel angle turned (deg)",
+            ylabel="|omega| (rad/s)",
+            legend="lower right",
+        )
     return out
 
 
@@ -225,12 +254,16 @@ def write_report(directory: Path, f: Findings, params_text: str | None = None) -
         write_svg(directory / name, svg)
     a = f.agreement
     md = [f"# {f.title}", ""]
-    for k, v in f.meta.items():
-        md.append(f"- {k}: {v}")
+    for key, text in f.meta.items():
+        md.append(f"- {key}: {text}")
     md.append("")
     if f.rows:
-        md += ["## Parameters", "", "| parameter | value | 95 % interval | unit | status |",
-               "|---|---:|---|---|---|"]  # fmt: skip
+        md += [
+            "## Parameters",
+            "",
+            "| parameter | value | 95 % interval | unit | status |",
+            "|---|---:|---|---|---|",
+        ]
         for r in f.rows:
             iv = "" if r.status == "fixed" else f"[{_fmt(r.low)}, {_fmt(r.high)}]"
             md.append(f"| `{r.name}` | {_fmt(r.value)} | {iv} | {r.unit} | {r.status} |")
@@ -238,8 +271,8 @@ def write_report(directory: Path, f: Findings, params_text: str | None = None) -
     md += ["## Model against run", ""] + [f"- {line}" for line in agreement_lines(a)] + [""]
     if f.checks:
         md += ["## Checks", "", "| check | value | limit | passed |", "|---|---:|---:|---|"]
-        for n, v, lim, ok, _text in f.checks:
-            md.append(f"| {n} | {_fmt(v)} | {_fmt(lim)} | {'yes' if ok else '**no**'} |")
+        for name, v, lim, ok, _text in f.checks:
+            md.append(f"| {name} | {_fmt(v)} | {_fmt(lim)} | {'yes' if ok else '**no**'} |")
         md.append("")
         if f.problems:
             md += ["**The model does not explain this run:**", ""]

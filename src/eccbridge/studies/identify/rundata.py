@@ -87,9 +87,15 @@ class RunData:
     def with_pose(self, pose: Pose | None) -> RunData:
         """The same run with another pose source."""
         return RunData(
-            self.path, self.t_s, self.counts0, self.counts1, self.duty0, self.duty1,
-            self.counts_per_rev, pose,
-        )  # fmt: skip
+            self.path,
+            self.t_s,
+            self.counts0,
+            self.counts1,
+            self.duty0,
+            self.duty1,
+            self.counts_per_rev,
+            pose,
+        )
 
 
 Q15 = 32767.0
@@ -132,7 +138,7 @@ def _read_table(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
 def _column(
     header: list[str], rows: list[list[str]], name: str, path: Path, *, need: str | None
 ) -> FloatArray | None:
-    """Column ``name`` as floats; missing: None, or a UsageError saying what it is ``need``-ed for."""
+    """Column ``name`` as floats; if missing None, or (``need``) a UsageError saying what for."""
     if name not in header:
         if need is None:
             return None
@@ -207,8 +213,14 @@ def load_run(
     if track is not None:
         tpath = Path(track)
         th, trows = _read_table(tpath, "track")
-        tt = _column(th, trows, "t_s", tpath, need="the device time of each pose; synchronise "
-                     "the track with the run first (eccbridge track VIDEO --run RUN.csv)")  # fmt: skip
+        tt = _column(
+            th,
+            trows,
+            "t_s",
+            tpath,
+            need="the device time of each pose; synchronise "
+            "the track with the run first (eccbridge track VIDEO --run RUN.csv)",
+        )
         _column(th, trows, "x_m", tpath, need="the body's position")
         assert tt is not None
         _check_times(tt, tpath)

@@ -18,6 +18,7 @@ Hermite from x and v.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -83,7 +84,7 @@ def segments_from(
     bounds = [*order, n]
     segs = []
     tp = t_pose if t_pose is not None else np.zeros(0)
-    for r0, r1 in zip(bounds[:-1], bounds[1:], strict=True):
+    for r0, r1 in itertools.pairwise(bounds):
         t0 = float(t_rows[r0])
         if r1 < n:
             t1 = float(t_rows[r1])
@@ -133,9 +134,11 @@ class LineShooting:
         npose = 0 if self.t_pose is None else self.t_pose.size
         if previous is not None and which is not None:
             out = [
-                previous.phi_rad.copy(), previous.omega_rad_s.copy(), previous.v_m_s.copy(),
+                previous.phi_rad.copy(),
+                previous.omega_rad_s.copy(),
+                previous.v_m_s.copy(),
                 previous.x_rows_m.copy(),
-            ]  # fmt: skip
+            ]
             stick = previous.stick.copy()
             xp = previous.x_pose_m.copy()
             failed = list(previous.failed)
@@ -183,8 +186,9 @@ class LineShooting:
                 continue
             tr = rig.run(tt - tg, d, 1.0 / h)
             first = 1 if cols[0] and abs(tr.t_s[0] - cols[0][-1]) < 1e-9 else 0
-            for col, src in zip(cols, (tr.t_s, tr.x_m, tr.v_m_s, tr.phi_rad, tr.omega_rad_s),
-                                strict=True):  # fmt: skip
+            for col, src in zip(
+                cols, (tr.t_s, tr.x_m, tr.v_m_s, tr.phi_rad, tr.omega_rad_s), strict=True
+            ):
                 col.extend(src[first:])
             modes.extend(m is Mode.STICK for m in tr.mode[first:])
         ta, xa, va, pa, wa = (np.array(c) for c in cols)

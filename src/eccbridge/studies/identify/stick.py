@@ -9,8 +9,8 @@ to the positions in a short window around it has a slope within three of its sta
 zero, and if no step shows within a window of it (the mean of the window after a row differing
 from the mean of the window before it by more than four of its standard errors). Still runs are
 shrunk by a margin on both ends, because a slide starts from v = 0 and looks still for its
-first milliseconds, and ends as slowly (a larger margin there). The fit replaces these guesses by the model's own stick
-phases once it has a model (:mod:`.linefit`).
+first milliseconds, and ends as slowly (a larger margin there). The fit replaces these guesses
+by the model's own stick phases once it has a model (:mod:`.linefit`).
 """
 
 from __future__ import annotations

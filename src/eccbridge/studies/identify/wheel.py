@@ -242,7 +242,7 @@ def _initial_guess(b: _Batch, wc: WheelConstants) -> tuple[FloatArray, FloatArra
 
 
 def _solve_reduced(cg: FloatArray, cl: FloatArray, rhs: FloatArray) -> FloatArray:
-    """Global part of the least-squares solution of ``[cg | cl] x = rhs``, per-phase locals removed."""
+    """Globals of the least-squares solution of ``[cg | cl] x = rhs`` (per-phase locals out)."""
     hgg = np.zeros((cg.shape[2], cg.shape[2]))
     gg = np.zeros(cg.shape[2])
     for j in range(cg.shape[0]):
@@ -251,7 +251,7 @@ def _solve_reduced(cg: FloatArray, cl: FloatArray, rhs: FloatArray) -> FloatArra
         h_lg = a_l.T @ a_g
         hgg += a_g.T @ a_g - h_lg.T @ inv_ll @ h_lg
         gg += a_g.T @ r - h_lg.T @ inv_ll @ (a_l.T @ r)
-    sol: FloatArray = np.linalg.solve(hgg, gg)
+    sol: FloatArray = np.asarray(np.linalg.solve(hgg, gg), dtype=np.float64)
     return sol
 
 
@@ -288,8 +288,9 @@ class MotorProblem:
         pred, _om, _sens = self.run(g, loc)
         b = self.batch
         k = self.keep
-        return quantised_residual(pred.ravel()[k], b.counts.ravel()[k], self.resolution,
-                                  b.slow.ravel()[k], self.sigma_rad)  # fmt: skip
+        return quantised_residual(
+            pred.ravel()[k], b.counts.ravel()[k], self.resolution, b.slow.ravel()[k], self.sigma_rad
+        )
 
     def jacobian(
         self, g: FloatArray, loc: Sequence[FloatArray], r: FloatArray
