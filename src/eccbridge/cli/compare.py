@@ -13,7 +13,13 @@ from pathlib import Path
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.identifyopts import model_items, output_options, run_options, save_outputs, show
+from eccbridge.cli.identifyopts import (
+    model_overrides,
+    output_options,
+    run_options,
+    save_outputs,
+    show,
+)
 from eccbridge.cli.rerunopts import rerun_options
 
 
@@ -39,9 +45,8 @@ def command(
     track_csv: Path | None,
     counts_per_rev: int,
     params_file: Path | None,
-    overrides: tuple[str, ...],
-    mu: str | None,
-    surfaces_file: Path | None,
+    overrides: tuple[tuple[str, float], ...],
+    mu: float | None,
     drive: str,
     report_dir: Path | None,
     as_json: bool,
@@ -57,7 +62,7 @@ def command(
 
     del no_progress  # a comparison is one simulation: nothing to report on the way
     run = load_run(run_csv, track=track_csv, counts_per_rev=counts_per_rev)
-    params = line_params(params_file, model_items(overrides, mu, surfaces_file))
+    params = line_params(params_file, model_overrides(overrides, mu))
     result = compare_run(run, params, drive)
     shown = ", ".join(f"{k} = {v:g}" for k, v in params.as_dict().items())
     meta = {"run": str(run_csv), "drive": drive, "parameters": shown}

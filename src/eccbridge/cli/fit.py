@@ -17,7 +17,7 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.identifyopts import (
-    model_items,
+    model_overrides,
     output_options,
     progress_printer,
     run_options,
@@ -88,9 +88,8 @@ def command(
     track_csv: Path | None,
     counts_per_rev: int,
     params_file: Path | None,
-    overrides: tuple[str, ...],
-    mu: str | None,
-    surfaces_file: Path | None,
+    overrides: tuple[tuple[str, float], ...],
+    mu: float | None,
     fit_names: str | None,
     model: str,
     out_path: Path | None,
@@ -111,7 +110,7 @@ def command(
     if surface_name is not None and "mu" not in names:
         raise UsageError("--surface records the fitted mu: add mu to --fit")
     run = load_run(run_csv, track=track_csv, counts_per_rev=counts_per_rev)
-    items = model_items(overrides, mu, surfaces_file)
+    items = model_overrides(overrides, mu)
     outcome = fit_run(run, model, names, params_file, items, progress=progress_printer(no_progress))
     findings = outcome.findings
     findings.meta.update({"run": str(run_csv), "model": model, "fitted": ", ".join(names)})
@@ -158,7 +157,6 @@ def command(
         where = add_surface(
             Surface(
                 surface_name, est.value, f"eccbridge fit of {run_csv}, {day}", est.low, est.high
-            ),
-            surfaces_file,
+            )
         )
         click.echo(f"surface: {surface_name} (mu {est.value:.4g}) in {where}", err=True)

@@ -2,8 +2,9 @@
 
 Both read a run (and optionally a track), take the model's parameters as ``simulate`` does
 (``--params FILE.toml``, then ``--param NAME=VALUE``, then ``--mu``, which also takes a surface
-name of the library), print a table or ``--json`` on standard output, and can write a report
-directory and a Rerun recording of the run and the model overlaid.
+of the library: ``$ECCBRIDGE_SURFACES`` or ``~/.config/eccbridge/surfaces.toml``), print a table
+or ``--json`` on standard output, and can write a report directory and a Rerun recording of the
+run and the model overlaid.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import click
 
 from eccbridge.cli.rerunopts import close_recording, open_recording
+from eccbridge.cli.values import FRICTION, PARAM, overrides_of
 
 if TYPE_CHECKING:
     from eccbridge.studies.identify.report import Findings
@@ -57,24 +59,18 @@ def run_options(func: F) -> F:
         click.option(
             "--param",
             "overrides",
+            type=PARAM,
             multiple=True,
             metavar="NAME=VALUE",
             help="Set one model parameter (repeatable).",
         ),
         click.option(
             "--mu",
+            type=FRICTION,
             default=None,
             metavar="X|SURFACE",
             help="Friction coefficient, a number or a surface of the library "
             "(glass, plywood, ...; see docs/identification.md).",
-        ),
-        click.option(
-            "--surfaces",
-            "surfaces_file",
-            type=click.Path(dir_okay=False, path_type=Path),
-            default=None,
-            metavar="FILE.toml",
-            help="The surface library [$ECCBRIDGE_SURFACES or ~/.config/eccbridge/surfaces.toml].",
         ),
     ]
     for opt in reversed(options):
@@ -103,14 +99,9 @@ def output_options(func: F) -> F:
     return func
 
 
-def model_items(overrides: tuple[str, ...], mu: str | None, surfaces: Path | None) -> list[str]:
-    """``--param`` items with ``--mu`` (a number or a surface name) appended as a number."""
-    from eccbridge.surfaces import lookup_mu
-
-    items = list(overrides)
-    if mu is not None:
-        items.append(f"mu={lookup_mu(mu, surfaces)!r}")
-    return items
+def model_overrides(overrides: tuple[tuple[str, float], ...], mu: float | None) -> Any:
+    """``--param`` (in order) then ``--mu`` as one set of overrides (numbers already)."""
+    return overrides_of(overrides, mu)
 
 
 def progress_printer(no_progress: bool) -> Callable[[str], None] | None:

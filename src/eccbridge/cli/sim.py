@@ -18,7 +18,7 @@ from typing import Any
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.values import FINITE, PARAM, overrides_of
+from eccbridge.cli.values import FRICTION, PARAM, overrides_of
 from eccbridge.errors import UsageError
 
 
@@ -75,8 +75,9 @@ def _options(func: Any) -> Any:
     help="Also serve on TCP (host 127.0.0.1 unless given; port 0 picks one).",
 )
 @click.option(
-    "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
-)
+    "--mu", type=FRICTION, default=None, metavar="X|SURFACE",
+    help="Friction coefficient, or a surface of the library (glass, ...) [Table 3: 0.3].",
+)  # fmt: skip
 @click.option(
     "--param",
     "params",

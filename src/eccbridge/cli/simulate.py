@@ -19,7 +19,7 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
-from eccbridge.cli.values import FINITE, PARAM, POSITIVE, overrides_of
+from eccbridge.cli.values import FINITE, FRICTION, PARAM, POSITIVE, overrides_of
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -45,7 +45,10 @@ CSV_COLUMNS = (
     metavar="S",
     help="Simulated time in seconds.",
 )
-@click.option("--mu", type=FINITE, default=None, help="Friction coefficient (Table 3: 0.3).")
+@click.option(
+    "--mu", type=FRICTION, default=None, metavar="X|SURFACE",
+    help="Friction coefficient, or a surface of the library (glass, ...) [Table 3: 0.3].",
+)  # fmt: skip
 @click.option(
     "--duty",
     type=FINITE,

@@ -80,7 +80,36 @@ class ParamAssignment(click.ParamType[tuple[str, float], Any]):
         return name, number
 
 
+class Friction(FiniteFloat):
+    """A friction coefficient: a finite number >= 0, or the name of a surface of the library.
+
+    Names are looked up in :mod:`eccbridge.surfaces` (Table 2's surfaces and those recorded by
+    ``eccbridge fit --surface NAME``), so ``--mu glass`` is ``--mu 0.52``.
+    """
+
+    name = "mu"
+
+    def __init__(self) -> None:
+        super().__init__(0.0)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, float | int) and not isinstance(value, bool):
+            return super().convert(value, param, ctx)
+        try:
+            float(str(value).strip())
+        except ValueError:
+            from eccbridge.errors import UsageError
+            from eccbridge.surfaces import lookup_mu
+
+            try:
+                return lookup_mu(str(value))
+            except UsageError as exc:
+                self.fail(str(exc).removeprefix("mu: "), param, ctx)
+        return super().convert(value, param, ctx)
+
+
 PARAM = ParamAssignment()
+FRICTION = Friction()
 FINITE = FiniteFloat()
 POSITIVE = FiniteFloat(0.0, lo_open=True)
 NON_NEGATIVE = FiniteFloat(0.0)

@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim_backend.model.params import Params, read_toml_values
+from sim_backend.model.params import Params
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 
 from .linefit import LINE_FITTABLE, LineFitResult, fit_line
@@ -45,20 +45,18 @@ __all__ = [
 ]
 
 
-def line_params(params_file: Path | None, items: Sequence[str]) -> Params:
-    """Table 3, then the params file, then NAME=VALUE items (as ``simulate``)."""
+Overriding = Mapping[str, float] | Sequence[str]
+"""Parameter values on top of a file: numbers by name, or ``NAME=VALUE`` strings."""
+
+
+def line_params(params_file: Path | None, items: Overriding = ()) -> Params:
+    """Table 3, then the params file, then the overrides (as ``simulate``)."""
     return Params.from_sources(params_file, items)
 
 
-def planar_params(params_file: Path | None, items: Sequence[str]) -> PlanarParams:
-    """The planar defaults, then the params file, then NAME=VALUE items (as ``sim``)."""
-    base = PlanarParams()
-    if params_file is not None:
-        values = read_toml_values(
-            params_file, PLANAR_SPEC, lambda n: f"unknown planar parameter {n!r}"
-        )
-        base = base.with_values(**values)
-    return base.with_overrides(items)
+def planar_params(params_file: Path | None, items: Overriding = ()) -> PlanarParams:
+    """The planar defaults, then the params file, then the overrides (as ``sim``)."""
+    return PlanarParams.from_sources(params_file, items)
 
 
 @dataclass
@@ -96,7 +94,7 @@ def fit_run(
     model: str,
     names: Sequence[str],
     params_file: Path | None = None,
-    items: Sequence[str] = (),
+    items: Overriding = (),
     *,
     progress: Callable[[str], None] | None = None,
 ) -> FitOutcome:

@@ -27,7 +27,7 @@ import numpy as np
 from eccbridge.errors import UsageError
 from sim_backend.model.params import Params
 
-from .gauss import Block, Problem, Solution, gauss_newton, profile_interval
+from .gauss import Block, Problem, Solution, gauss_newton, normal_equations, profile_interval
 from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
@@ -55,7 +55,6 @@ MU_GRID = (0.05, 1.5, 16)
 MU_SEARCH_TOL = 2e-3
 SEARCH_SEGMENTS = 4
 """The first search for mu uses only the segments in which the body travelled farthest."""
-AFTER_CHANGE_S = 0.1
 EXHAUSTIVE_TICKS = 6
 """Up to this many candidate ticks of a duty change are all tried."""
 MERGE_FIRST_M_S = 0.005
@@ -135,30 +134,44 @@ def wheel_constants(params: Params) -> WheelConstants:
 def stick_phases(
     run: RunData, schedule: DutySchedule, intervals: Sequence[tuple[float, float]]
 ) -> list[Phase]:
-    """Row ranges of the still intervals, cut at each duty change.
-
-    The rows where the change may have happened are left out, and so are the
-    :data:`AFTER_CHANGE_S` after it: a step of the duty can start a slide at once, whose first
-    milliseconds the position cannot tell from rest; and the segment that runs through the
-    change needs the wheel's response to it to tell on which tick it came.
-    """
+    """Row ranges of the still intervals, cut at each duty change (the rows where it may have
+    happened left out), each phase numbered with its rest."""
     t = run.t_s
     out = []
-    for a, b in intervals:
+    for rest, (a, b) in enumerate(intervals):
         i0 = int(np.searchsorted(t, a, side="left"))
         i1 = int(np.searchsorted(t, b, side="right"))
         cuts = [i0]
         for c in schedule.changes:
             if c.candidates_s[-1] > t[i0] and c.candidates_s[0] <= t[max(i0, i1 - 1)]:
                 lo = int(np.searchsorted(t, c.candidates_s[0], side="left"))
-                hi = int(np.searchsorted(t, c.candidates_s[-1] + AFTER_CHANGE_S, side="left"))
+                hi = int(np.searchsorted(t, c.candidates_s[-1], side="left"))
                 cuts += [lo, min(hi, i1)]
         cuts.append(i1)
         for k in range(0, len(cuts) - 1, 2):
             s0, s1 = cuts[k], cuts[k + 1]
             if s1 - s0 >= 2:
-                out.append(Phase(s0, s1, schedule.at(float(t[s0]))))
+                out.append(Phase(s0, s1, schedule.at(float(t[s0])), rest))
     return out
+
+
+def segment_starts(motor: MotorFit) -> tuple[list[int], list[FloatArray]]:
+    """One shooting segment per rest, from its first phase: rows and start states.
+
+    A segment runs through the duty changes inside its rest (and the tick each came on is
+    fitted), rather than restarting after them: a step of the duty can start a slide at once,
+    and the wheel's answer to the step is what tells on which tick it came.
+    """
+    starts: list[int] = []
+    states: list[FloatArray] = []
+    seen: set[int] = set()
+    for j, ph in enumerate(motor.phases):
+        if ph.rest in seen:
+            continue
+        seen.add(ph.rest)
+        starts.append(ph.i0)
+        states.append(np.array([motor.phi0_rad[j], motor.omega0_rad_s[j]]))
+    return starts, states
 
 
 class ShootingProblem:
@@ -404,6 +417,7 @@ def choose_change_ticks(
     loc: list[FloatArray],
     *,
     only_poor: bool = False,
+    jacobian: tuple[FloatArray, Sequence[Block]] | None = None,
 ) -> int:
     """Put each duty change on the unseen tick that fits best; return how many moved.
 
@@ -413,8 +427,10 @@ def choose_change_ticks(
     more than :data:`EXHAUSTIVE_TICKS` candidates (telemetry slower than 170 Hz) the ends and
     the middle are tried and the parabola's vertex (with its neighbours) decides. A change
     with hardly any data after it in its segment is left alone; ``only_poor`` leaves alone
-    every change whose segments already fit (chi2 per residual below 1.5). ``loc`` is updated
-    to the chosen ticks' start states.
+    every change whose segments already fit (chi2 per residual below 1.5). With the
+    ``jacobian`` of a fit, a candidate's chi2 is the one after a Gauss-Newton step of every
+    unknown on that Jacobian (no simulation more): a tick 1 ms off can otherwise hide behind a
+    slightly wrong M0. ``loc`` is updated to the chosen ticks' start states.
     """
     sh = problem.sh
     base = problem.predict(g, loc)
@@ -439,7 +455,7 @@ def choose_change_ticks(
         original = sh.schedule
         tried: dict[int, tuple[float, list[FloatArray], Prediction]] = {}
         cost = functools.partial(
-            _tick_cost, problem, params, loc, which, rows, base, original, ci, tried
+            _tick_cost, problem, params, loc, which, rows, base, original, ci, tried, jacobian
         )
         for k in _candidates(n, cost):
             cost(k)
@@ -479,9 +495,11 @@ def _tick_cost(
     original: DutySchedule,
     change: int,
     tried: dict[int, tuple[float, list[FloatArray], Prediction]],
+    jacobian: tuple[FloatArray, Sequence[Block]] | None,
     k: int,
 ) -> float:
-    """chi2 of the segments ``which`` with the change on candidate k (memoised in ``tried``)."""
+    """chi2 with the change on candidate k (memoised in ``tried``): of the segments ``which``,
+    or with ``jacobian``, of the whole run after one Gauss-Newton step on it."""
     if k not in tried:
         sh = problem.sh
         sh.schedule = original.with_choice(change, k)
@@ -489,8 +507,11 @@ def _tick_cost(
         pr = sh.simulate(params, states, which=which, previous=base)
         for j in which:
             pr = refine_locals(problem, params, states, j, pr)
-        r = problem.residuals_of(pr)[rows]
-        c = float(r @ r)
+        full = problem.residuals_of(pr)
+        if jacobian is None:
+            c = float(full[rows] @ full[rows])
+        else:
+            c = float(full @ full) - normal_equations(full, jacobian[0], jacobian[1]).decrease()
         tried[k] = (c if math.isfinite(c) else math.inf, states, pr)
     return tried[k][0]
 
@@ -746,8 +767,8 @@ def fit_line(
         )
     dt = float(np.median(np.diff(run.t_s)))
     stride = max(1, int(1.0 / (MODEL_RATE_HZ * dt)))
-    segs = segments_from(run.t_s, pose.t_s, [ph.i0 for ph in motor.phases])
-    loc = [np.array([a, w]) for a, w in zip(motor.phi0_rad, motor.omega0_rad_s, strict=True)]
+    starts, loc = segment_starts(motor)
+    segs = segments_from(run.t_s, pose.t_s, starts)
     travel_of = [float(np.ptp(pose.x_m[s.q0 : s.q1])) if s.q1 > s.q0 else 0.0 for s in segs]
     pick = sorted(int(j) for j in np.argsort(travel_of)[::-1][:SEARCH_SEGMENTS])
     sub_sh = LineShooting(run.t_s, pose.t_s, schedule, [segs[j] for j in pick], stride=stride)
@@ -774,7 +795,7 @@ def fit_line(
     # ---------------------------------------------------------------- stage 3: together
     sol = gauss_newton(problem, g0, loc, max_iter=10, progress=say)
     loc = list(sol.loc)
-    moved = choose_change_ticks(problem, sol.g, loc, only_poor=True)
+    moved = choose_change_ticks(problem, sol.g, loc, only_poor=True, jacobian=(sol.jg, sol.blocks))
     if moved:  # the first choice was made on the starting values
         say(f"duty changes placed again ({moved} moved)")
         sol = gauss_newton(problem, sol.g, loc, max_iter=10, progress=say)

@@ -36,11 +36,16 @@ MIN_SAMPLES = 6
 
 @dataclass(frozen=True, slots=True)
 class Phase:
-    """Rows ``[i0, i1)`` of a run in which the case sticks and the duty is constant."""
+    """Rows ``[i0, i1)`` of a run in which the case sticks and the duty is constant.
+
+    ``rest`` numbers the rest (the still interval) the phase belongs to: a rest with duty
+    changes in it holds several phases.
+    """
 
     i0: int
     i1: int
     duty: float
+    rest: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -314,7 +319,7 @@ def usable_phases(counts: np.ndarray, phases: Sequence[Phase]) -> list[Phase]:
     for ph in phases:
         rows = distinct_rows(counts, ph.i0, ph.i1)
         if rows.size >= MIN_SAMPLES:
-            use.append(Phase(ph.i0, int(rows[-1]) + 1, ph.duty))
+            use.append(Phase(ph.i0, int(rows[-1]) + 1, ph.duty, ph.rest))
     return use
 
 
