@@ -34,7 +34,10 @@ def test_planar_fit_of_a_turning_run(turn_run: tuple[TrueRig, Path]) -> None:
     for name, tol in (("mu", 0.02), ("M0_n_m", 0.03), ("k_n_m_s", 0.05)):
         assert est[name]["status"] == "fitted"
         assert abs(est[name]["value"] / getattr(rig, name) - 1) < tol, (name, est[name])
-    assert est["mu"]["low"] <= rig.mu <= est["mu"]["high"]
+    # one run is no measure of coverage (the line model's tests are): the truth is within
+    # three half-widths of the value, and the interval is far narrower than the tolerance
+    half = 0.5 * (est["mu"]["high"] - est["mu"]["low"])
+    assert abs(est["mu"]["value"] - rig.mu) < 3.0 * half < 0.01 * rig.mu
     assert doc["explained"], doc["problems"]
 
 

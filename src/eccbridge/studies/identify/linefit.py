@@ -32,7 +32,15 @@ from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
 from .stick import position_noise_m, still_noise_m, still_runs
-from .wheel import Phase, WheelConstants, fit_motor, quantised_residual, slow_readings
+from .wheel import (
+    MotorFit,
+    MotorProblem,
+    Phase,
+    WheelConstants,
+    fit_motor,
+    quantised_residual,
+    slow_readings,
+)
 
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
 MODEL_RATE_HZ = 125.0
@@ -55,6 +63,8 @@ MU_GRID = (0.05, 1.5, 16)
 MU_SEARCH_TOL = 2e-3
 SEARCH_SEGMENTS = 4
 """The first search for mu uses only the segments in which the body travelled farthest."""
+AFTER_CHANGE_S = 0.1
+"""A segment starts this long after a duty change inside a rest (see segment_starts)."""
 EXHAUSTIVE_TICKS = 6
 """Up to this many candidate ticks of a duty change are all tried."""
 MERGE_FIRST_M_S = 0.005
@@ -155,22 +165,35 @@ def stick_phases(
     return out
 
 
-def segment_starts(motor: MotorFit) -> tuple[list[int], list[FloatArray]]:
-    """One shooting segment per rest, from its first phase: rows and start states.
+def segment_starts(
+    run: RunData, motor: MotorFit, problem: MotorProblem
+) -> tuple[list[int], list[FloatArray]]:
+    """Where the shooting segments start, and their start states, from the motor's phases.
 
-    A segment runs through the duty changes inside its rest (and the tick each came on is
-    fitted), rather than restarting after them: a step of the duty can start a slide at once,
-    and the wheel's answer to the step is what tells on which tick it came.
+    A rest's first phase starts a segment at its first row. A phase that begins at a duty
+    change inside a rest starts one only :data:`AFTER_CHANGE_S` later (with the motor stage's
+    angle and speed there), so that the segment before runs through the change: a step of the
+    duty can start a slide at once, and the wheel's answer to the step is what tells on which
+    control tick it came. A phase shorter than that starts none.
     """
+    g = np.array([motor.m0_n_m, motor.k_n_m_s])
+    loc = [np.array([a, w]) for a, w in zip(motor.phi0_rad, motor.omega0_rad_s, strict=True)]
+    phi, omega, _sens = problem.run(g, loc)
+    rows_of = problem.batch.rows
     starts: list[int] = []
     states: list[FloatArray] = []
     seen: set[int] = set()
+    t = run.t_s
     for j, ph in enumerate(motor.phases):
-        if ph.rest in seen:
+        if ph.rest not in seen:
+            seen.add(ph.rest)
+            starts.append(ph.i0)
+            states.append(loc[j])
             continue
-        seen.add(ph.rest)
-        starts.append(ph.i0)
-        states.append(np.array([motor.phi0_rad[j], motor.omega0_rad_s[j]]))
+        k = int(np.searchsorted(t[rows_of[j]], t[ph.i0] + AFTER_CHANGE_S))
+        if k < problem.batch.lens[j]:
+            starts.append(int(rows_of[j][k]))
+            states.append(np.array([phi[j, k], omega[j, k]]))
     return starts, states
 
 
@@ -767,7 +790,7 @@ def fit_line(
         )
     dt = float(np.median(np.diff(run.t_s)))
     stride = max(1, int(1.0 / (MODEL_RATE_HZ * dt)))
-    starts, loc = segment_starts(motor)
+    starts, loc = segment_starts(run, motor, mproblem)
     segs = segments_from(run.t_s, pose.t_s, starts)
     travel_of = [float(np.ptp(pose.x_m[s.q0 : s.q1])) if s.q1 > s.q0 else 0.0 for s in segs]
     pick = sorted(int(j) for j in np.argsort(travel_of)[::-1][:SEARCH_SEGMENTS])

@@ -38,6 +38,7 @@ from .linefit import (
     Check,
     Estimate,
     brent_minimum,
+    segment_starts,
     stick_phases,
 )
 from .rundata import FloatArray, RunData
@@ -310,23 +311,23 @@ def fit_planar(
     sched = DutySchedule.from_rows(run.t_s, run.duty(driven))
     phases = stick_phases(run, sched, intervals)
     say(f"motor (wheel {driven}): {len(phases)} stick phases")
-    motor, _p, _s = fit_motor(run.t_s, run.angle_rad(driven), counts, phases, wc, sigma_phi)
+    motor, mproblem, _s = fit_motor(run.t_s, run.angle_rad(driven), counts, phases, wc, sigma_phi)
     params = base
     for name, value in (("M0_n_m", motor.m0_n_m), ("k_n_m_s", motor.k_n_m_s)):
         if name in names:
             params = params.with_values(**{name: value})
-    starts = [ph.i0 for ph in motor.phases]
+    starts, driven_states = segment_starts(run, motor, mproblem)
     sigmas = (sigma_phi, sigma_xy, sigma_th)
 
     def start_states(problem: PlanarProblem) -> list[FloatArray]:
         out = []
         for j in range(len(problem.segments)):
-            vals = []
+            vals: list[float] = []
             for w in problem.turning:
                 if w == driven:
-                    vals += [motor.phi0_rad[j], motor.omega0_rad_s[j]]
+                    vals += [float(driven_states[j][0]), float(driven_states[j][1])]
                 else:
-                    vals += [float(run.angle_rad(w)[motor.phases[j].i0]), 0.0]
+                    vals += [float(run.angle_rad(w)[starts[j]]), 0.0]
             out.append(np.array(vals))
         return out
 
