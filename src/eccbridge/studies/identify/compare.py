@@ -27,7 +27,7 @@ from sim_backend.model.params import Params
 from sim_backend.model.prescribed import PrescribedRig
 
 from .overlay import Overlay
-from .rundata import FloatArray, RunData
+from .rundata import FloatArray, RunData, require_wheel0_motion
 from .schedule import DutySchedule
 from .shooting import LineShooting, segments_from
 
@@ -104,9 +104,7 @@ def compare_run(run: RunData, params: Params, drive: str = "duty") -> Comparison
             f"comparing needs the body's position: {run.path} has no x_m column; give "
             "--track TRACK.csv"
         )
-    turned = int(np.max(run.counts0) - np.min(run.counts0))
-    if turned < 8:
-        raise UsageError(f"no motion in {run.path}: wheel 0's encoder moved {turned} counts")
+    require_wheel0_motion(run)
     pose = run.pose
     t = run.t_s
     x0 = float(np.mean(pose.x_m[: max(1, min(10, pose.x_m.size))]))

@@ -328,8 +328,13 @@ def profile_interval(
                 new = 0.5 * (lo_ok + (hi_bad if math.isfinite(hi_bad) else 2.0 * lo_ok))
             dist = new
         if math.isnan(end):
-            # not converged: keep the widest distance known inside, or open if none
-            end = hi_bad if math.isfinite(hi_bad) and lo_ok > 0.0 else math.inf
+            # Not converged (a profile with kinks, or noisy at this scale): never narrower
+            # than the quadratic model's end nor than the farthest distance found inside;
+            # open if nothing beyond was found to lie outside.
+            if math.isfinite(hi_bad):
+                end = max(hi_bad, lo_ok, 1.96 * se)
+            else:
+                end = math.inf
             if side < 0 and g_hat - end <= lower_bound:
                 end = g_hat - lower_bound
         ends.append(g_hat + side * end)

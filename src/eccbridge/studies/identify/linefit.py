@@ -27,8 +27,16 @@ import numpy as np
 from eccbridge.errors import UsageError
 from sim_backend.model.params import Params
 
-from .gauss import Block, Problem, Solution, gauss_newton, normal_equations, profile_interval
-from .rundata import FloatArray, RunData
+from .gauss import (
+    Block,
+    Interval,
+    Problem,
+    Solution,
+    gauss_newton,
+    normal_equations,
+    profile_interval,
+)
+from .rundata import FloatArray, RunData, require_wheel0_motion
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
 from .stick import position_noise_m, still_noise_m, still_runs
@@ -697,9 +705,7 @@ def fit_line(
             f"fitting mu needs the body's position: {run.path} has no x_m column; give "
             "--track TRACK.csv (or fit only M0_n_m,k_n_m_s)"
         )
-    turned = int(np.max(run.counts0) - np.min(run.counts0))
-    if turned < 8:
-        raise UsageError(f"no motion in {run.path}: wheel 0's encoder moved {turned} counts")
+    require_wheel0_motion(run)
     if not np.any(run.duty0 != 0.0):
         other = (
             ""
@@ -892,14 +898,18 @@ def _interval(
         return _fixed(name, base)
     i = list(names).index(name)
     iv = profile_interval(problem, sol, i, lower_bound=0.0)
-    value = float(sol.g[i])
     say(f"interval of {name}: [{iv.low:.6g}, {iv.high:.6g}] ({iv.evaluations} evaluations)")
+    return estimate(name, float(sol.g[i]), iv, Params.describe(name)[0])
+
+
+def estimate(name: str, value: float, iv: Interval, unit: str) -> Estimate:
+    """The estimate with its interval, or ``not identified`` and why (open or too wide)."""
     status = "fitted"
     if not iv.bounded:
         status = "not identified: the profile never rises to the 95 % level"
-    elif (iv.high - iv.low) > MAX_REL_WIDTH * abs(value):
+    elif (iv.high - iv.low) > MAX_REL_WIDTH * max(abs(value), 1e-12):
         status = f"not identified: the interval is wider than {MAX_REL_WIDTH:.0%} of the value"
-    return Estimate(name, value, iv.low, iv.high, Params.describe(name)[0], status)
+    return Estimate(name, value, iv.low, iv.high, unit, status)
 
 
 def _drift(t: FloatArray, y: FloatArray, window_s: float = 0.25) -> float:

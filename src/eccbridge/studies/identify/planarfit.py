@@ -32,12 +32,12 @@ from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 
 from .gauss import Block, gauss_newton, profile_interval
 from .linefit import (
-    MAX_REL_WIDTH,
     MU_GRID,
     RMS_LIMIT,
     Check,
     Estimate,
     brent_minimum,
+    estimate,
     segment_starts,
     stick_phases,
 )
@@ -359,13 +359,7 @@ def fit_planar(
     estimates = []
     for i, name in enumerate(names):
         iv = profile_interval(problem, sol, i, lower_bound=PLANAR_SPEC[name][3])
-        value = float(sol.g[i])
-        status = "fitted"
-        if not iv.bounded:
-            status = "not identified: the profile never rises to the 95 % level"
-        elif iv.high - iv.low > MAX_REL_WIDTH * max(abs(value), 1e-12):
-            status = f"not identified: the interval is wider than {MAX_REL_WIDTH:.0%} of the value"
-        estimates.append(Estimate(name, value, iv.low, iv.high, PLANAR_SPEC[name][0], status))
+        estimates.append(estimate(name, float(sol.g[i]), iv, PLANAR_SPEC[name][0]))
         say(f"interval of {name}: [{iv.low:.6g}, {iv.high:.6g}]")
     sims = problem.simulate(sol.g, sol.loc)
     assert sims is not None

@@ -101,6 +101,13 @@ class RunData:
 Q15 = 32767.0
 
 
+def require_wheel0_motion(run: RunData) -> None:
+    """A UsageError unless wheel 0's encoder moved (at least 8 counts)."""
+    turned = int(np.max(run.counts0) - np.min(run.counts0))
+    if turned < 8:
+        raise UsageError(f"no motion in {run.path}: wheel 0's encoder moved {turned} counts")
+
+
 def applied_duty(duty: FloatArray) -> FloatArray:
     """The duty the H-bridge applies: 8-bit PWM of ``|d|``, rounded half up, with d's sign.
 
