@@ -25,7 +25,7 @@ from eccbridge.studies.identify.wheel import (
     WheelConstants,
     fit_motor,
     quantised_residual,
-    slow_readings,
+    repeated_readings,
 )
 from eccbridge.surfaces import Surface, add_surface, load_library, lookup_mu, normalise
 from sim_backend.model import Encoder, LineRig, Params, RigState
@@ -114,17 +114,15 @@ def test_the_wheel_equation_gives_m0_and_k_from_a_clamped_rig() -> None:
     assert abs(fit.k_n_m_s - 0.022) < 4 * se[1] and se[1] < 1e-3 * 0.022
 
 
-def test_a_slow_reading_only_says_which_count() -> None:
-    counts = np.array([10, 10, 10, 20, 40])
-    slow = slow_readings(counts)
-    assert slow.tolist() == [True, True, True, False, False]
+def test_a_repeated_reading_counts_once_at_the_middle_of_its_run() -> None:
+    counts = np.array([10, 10, 10, 20, 40, 40])
+    repeated = repeated_readings(counts)
+    assert repeated.tolist() == [True, False, True, False, True, False]
     res = 0.01
-    inside = quantised_residual(
-        np.array([0.1005, 0.1099, 0.1101, 0.2, 0.4]), counts, res, slow, 1.0
-    )
-    assert inside[:2].tolist() == [0.0, 0.0]
-    assert inside[2] == pytest.approx(0.0001)  # beyond the count's upper edge
-    assert inside[3] == pytest.approx(0.2 - 0.205)  # from the centre
+    r = quantised_residual(np.array([0.1, 0.1004, 0.1, 0.2, 0.4, 0.4]), counts, res, repeated, 1.0)
+    assert r[[0, 2, 4]].tolist() == [0.0, 0.0, 0.0]
+    assert r[1] == pytest.approx(0.1004 - 0.105)  # from the count's centre
+    assert r[3] == pytest.approx(0.2 - 0.205)
 
 
 def test_duty_changes_between_rows_have_candidate_ticks() -> None:

@@ -331,10 +331,7 @@ def profile_interval(
             # Not converged (a profile with kinks, or noisy at this scale): never narrower
             # than the quadratic model's end nor than the farthest distance found inside;
             # open if nothing beyond was found to lie outside.
-            if math.isfinite(hi_bad):
-                end = max(hi_bad, lo_ok, 1.96 * se)
-            else:
-                end = math.inf
+            end = max(hi_bad, lo_ok, 1.96 * se) if math.isfinite(hi_bad) else math.inf
             if side < 0 and g_hat - end <= lower_bound:
                 end = g_hat - lower_bound
         ends.append(g_hat + side * end)

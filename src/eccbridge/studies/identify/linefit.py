@@ -47,7 +47,7 @@ from .wheel import (
     WheelConstants,
     fit_motor,
     quantised_residual,
-    slow_readings,
+    repeated_readings,
 )
 
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
@@ -238,12 +238,12 @@ class ShootingProblem:
         self.angle = run.angle_rad()
         self.x_obs = pose.x_m
         self.phi_rows = []
-        self.slow: list[np.ndarray] = []
+        self.repeated: list[np.ndarray] = []
         layout = []
         pos = 0
         for seg in shooting.segments:
             on = np.nonzero(shooting.on_grid[seg.r0 : seg.r1])[0] + seg.r0
-            self.slow.append(slow_readings(run.counts0[on]))
+            self.repeated.append(repeated_readings(run.counts0[on]))
             self.phi_rows.append(on)
             n_x = seg.q1 - seg.q0
             layout.append((pos, pos + on.size, pos + on.size + n_x))
@@ -292,7 +292,7 @@ class ShootingProblem:
                     pr.phi_rad[rows],
                     self.run.counts0[rows],
                     self.run.resolution_rad,
-                    self.slow[j],
+                    self.repeated[j],
                     self.sigma_phi,
                 )
             else:

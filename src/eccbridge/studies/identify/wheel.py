@@ -12,7 +12,7 @@ numerical differentiation of the quantised angle anywhere; the only approximatio
 steps of at most 4 ms (error about 1e-8 rad, far below one count).
 
 Rows whose count equals the previous row's carry no new information (the same quantisation
-error again): each run of equal counts counts once, at its middle row (:func:`informative`).
+error again): each run of equal counts counts once, at its middle row (:func:`repeated_readings`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ from .gauss import Block, Solution, gauss_newton
 from .rundata import FloatArray
 
 MAX_STEP_S = 4e-3
-SLOW_COUNTS = 6
 MIN_SAMPLES = 6
 """Distinct encoder readings a stick phase needs to take part (4 unknowns of its own + 2)."""
 
@@ -80,40 +79,36 @@ def informative(counts: np.ndarray) -> np.ndarray:
     return ((starts + ends - 1) // 2).astype(np.int64)
 
 
-def slow_readings(counts: np.ndarray, min_step: int | None = None) -> np.ndarray:
-    """True for readings less than ``min_step`` counts from a neighbouring reading."""
-    step = SLOW_COUNTS if min_step is None else min_step
-    if counts.size == 0:
-        return np.zeros(0, dtype=bool)
-    near = np.abs(np.diff(counts)) < step
-    out = np.zeros(counts.size, dtype=bool)
-    out[1:] |= near
-    out[:-1] |= near
+def repeated_readings(counts: np.ndarray) -> np.ndarray:
+    """True for the readings that repeat a count: all of each run of equal counts but its middle.
+
+    Readings of the same count in a row share one quantisation error (a wheel at rest, or too
+    slow to leave a count between rows), so each run counts once. The reading kept is the run's
+    middle one: where a slow wheel is about half-way through the count, so that its error is as
+    likely positive as negative. (Keeping the first reading after a count changes would pick
+    the moments the wheel has just crossed a count's edge: an error of half a count, always in
+    the sense of motion.)
+    """
+    out = np.ones(counts.size, dtype=bool)
+    out[informative(counts)] = False
     return out
 
 
 def quantised_residual(
-    pred: FloatArray, counts: np.ndarray, resolution: float, slow: np.ndarray, sigma: float
+    pred: FloatArray, counts: np.ndarray, resolution: float, repeated: np.ndarray, sigma: float
 ) -> FloatArray:
-    """Model angle against encoder readings, in units of the quantisation noise.
+    """Model angle against encoder readings (count centres), in units of the quantisation noise.
 
-    A reading of a wheel that moves several counts between rows has an error uniform over one
-    count, independent from row to row: the residual is the model's distance from the count's
-    centre. A reading of a slow or resting wheel (a run of equal counts) says only that the
-    angle was somewhere in that count, and its error is far from independent from row to row:
-    the residual is the model's distance from the count's interval, zero inside. (Taking the
-    centre there would pull a wheel at rest, or turning round inside a count, towards the
-    centre: a bias in M0 and k of some 1e-4.)
+    A reading's error is uniform over one count: standard deviation ``resolution/sqrt(12)``
+    about the count's centre. Repeated readings (:func:`repeated_readings`) give 0.
     """
-    lo = counts * resolution
-    centre = lo + 0.5 * resolution
-    outside = pred - np.clip(pred, lo, lo + resolution)
-    out: FloatArray = np.where(slow, outside, pred - centre) / sigma
+    centre = (counts + 0.5) * resolution
+    out: FloatArray = np.where(repeated, 0.0, pred - centre) / sigma
     return out
 
 
 def distinct_rows(counts: np.ndarray, i0: int, i1: int) -> np.ndarray:
-    """Rows in [i0, i1) with independent quantisation errors (see :func:`informative`)."""
+    """Rows in [i0, i1) standing for each run of equal counts (its middle one)."""
     return i0 + informative(counts[i0:i1])
 
 
@@ -139,7 +134,8 @@ class _Batch:
         self.obs = np.zeros((self.p, n))
         self.w = np.zeros((self.p, n))
         self.counts = np.zeros((self.p, n), dtype=np.int64)
-        self.slow = np.zeros((self.p, n), dtype=bool)
+        self.repeated = np.zeros((self.p, n), dtype=bool)
+        """Repeated readings (see :func:`repeated_readings`): no residual."""
         self.duty = np.array([ph.duty for ph in phases])
         for j, rows in enumerate(self.rows):
             m = rows.size
@@ -147,7 +143,7 @@ class _Batch:
             self.obs[j, :m] = angle[rows]
             self.w[j, :m] = 1.0
             self.counts[j, :m] = counts[rows]
-            self.slow[j, :m] = slow_readings(counts[rows])
+            self.repeated[j, :m] = repeated_readings(counts[rows])
         self.samples = int(self.w.sum())
 
     def integrate(
@@ -294,20 +290,21 @@ class MotorProblem:
         b = self.batch
         k = self.keep
         return quantised_residual(
-            pred.ravel()[k], b.counts.ravel()[k], self.resolution, b.slow.ravel()[k], self.sigma_rad
+            pred.ravel()[k],
+            b.counts.ravel()[k],
+            self.resolution,
+            b.repeated.ravel()[k],
+            self.sigma_rad,
         )
 
     def jacobian(
         self, g: FloatArray, loc: Sequence[FloatArray], r: FloatArray
     ) -> tuple[FloatArray, list[Block]]:
-        pred, _om, sens = self.run(g, loc)
+        _pred, _om, sens = self.run(g, loc)
         k = self.keep
         b = self.batch
-        p = pred.ravel()[k]
-        lo = b.counts.ravel()[k] * self.resolution
-        inside = b.slow.ravel()[k] & (p >= lo) & (p <= lo + self.resolution)
         flat = sens.reshape(-1, 4)[k] / self.sigma_rad
-        flat[inside] = 0.0  # a reading's interval: no slope inside it
+        flat[b.repeated.ravel()[k]] = 0.0  # repeated readings carry no residual
         jg = flat[:, 2:].copy()
         blocks = [Block(rows, flat[rows, :2]) for rows in self.rows]
         return jg, blocks
