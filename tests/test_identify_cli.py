@@ -138,4 +138,4 @@ def test_a_surface_is_recorded_and_used_by_name(
     code, out, err = invoke("compare", str(run), "--mu", "glass", "--json", env=env)
     assert json.loads(out)["parameters_used"]["mu"] == 0.52  # Table 2
     code, _out, err = invoke("compare", str(run), "--mu", "ice", env=env)
-    assert code == 2 and "neither a number nor a known surface" in err and "bench-top" in err
+    assert code == 2 and "nor a known surface" in err and "bench-top" in err

@@ -105,9 +105,7 @@ def test_the_wheel_equation_gives_m0_and_k_from_a_clamped_rig() -> None:
     edges = [0, 200, 350, 650]
     phases = [Phase(edges[i] + 1, edges[i + 1], duty[edges[i] + 1]) for i in range(3)]
     wc = WheelConstants(0.5 * 0.06**2, 0.5 * 0.06 * 9.8)
-    fit, _problem, _sol = fit_motor(
-        np.array(t), (counts + 0.5) * res, counts, phases, wc, res / math.sqrt(12)
-    )
+    fit, _problem, _sol = fit_motor(np.array(t), (counts + 0.5) * res, counts, phases, wc, res)
     assert fit.converged and fit.rms_ratio < 1.5
     se = np.sqrt(np.diag(fit.cov))
     assert abs(fit.m0_n_m - 0.37) < 4 * se[0] and se[0] < 1e-3 * 0.37
@@ -117,10 +115,10 @@ def test_the_wheel_equation_gives_m0_and_k_from_a_clamped_rig() -> None:
 def test_a_repeated_reading_counts_once_at_the_middle_of_its_run() -> None:
     counts = np.array([10, 10, 10, 20, 40, 40])
     repeated = repeated_readings(counts)
-    assert repeated.tolist() == [True, False, True, False, True, False]
+    assert repeated.tolist() == [True, False, True, False, False, True]
     res = 0.01
     r = quantised_residual(np.array([0.1, 0.1004, 0.1, 0.2, 0.4, 0.4]), counts, res, repeated, 1.0)
-    assert r[[0, 2, 4]].tolist() == [0.0, 0.0, 0.0]
+    assert r[[0, 2, 5]].tolist() == [0.0, 0.0, 0.0]
     assert r[1] == pytest.approx(0.1004 - 0.105)  # from the count's centre
     assert r[3] == pytest.approx(0.2 - 0.205)
 

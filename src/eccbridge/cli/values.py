@@ -81,7 +81,7 @@ class ParamAssignment(click.ParamType[tuple[str, float], Any]):
 
 
 class Friction(FiniteFloat):
-    """A friction coefficient: a finite number >= 0, or the name of a surface of the library.
+    """A friction coefficient: a finite number, or the name of a surface of the library.
 
     Names are looked up in :mod:`eccbridge.surfaces` (Table 2's surfaces and those recorded by
     ``eccbridge fit --surface NAME``), so ``--mu glass`` is ``--mu 0.52``.
@@ -90,7 +90,7 @@ class Friction(FiniteFloat):
     name = "mu"
 
     def __init__(self) -> None:
-        super().__init__(0.0)
+        super().__init__()  # the range is the model's to check, as for any parameter
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         if isinstance(value, float | int) and not isinstance(value, bool):
@@ -104,7 +104,9 @@ class Friction(FiniteFloat):
             try:
                 return lookup_mu(str(value))
             except UsageError as exc:
-                self.fail(str(exc).removeprefix("mu: "), param, ctx)
+                known = str(exc).partition("(known: ")[2].rstrip(")")
+                self.fail(f"{value!r} is not a valid float nor a known surface (known: {known})",
+                          param, ctx)  # fmt: skip
         return super().convert(value, param, ctx)
 
 

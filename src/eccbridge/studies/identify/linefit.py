@@ -45,6 +45,7 @@ from .wheel import (
     MotorProblem,
     Phase,
     WheelConstants,
+    encoder_noise_rad,
     fit_motor,
     quantised_residual,
     repeated_readings,
@@ -716,7 +717,7 @@ def fit_line(
             f"no motion of wheel 0 in {run.path}: its duty is 0 throughout, and "
             f"the line model needs a run of the longitudinal wheel{other}"
         )
-    sigma_phi = run.resolution_rad / math.sqrt(12.0)
+    sigma_phi = encoder_noise_rad(run.resolution_rad)
     checks: list[Check] = []
     notes: list[str] = []
     schedule = DutySchedule.from_rows(run.t_s, run.duty0)
@@ -734,7 +735,9 @@ def fit_line(
     phases = stick_phases(run, schedule, intervals)
     wc = wheel_constants(base)
     say(f"motor: {len(phases)} stick phases")
-    motor, mproblem, msol = fit_motor(run.t_s, run.angle_rad(), run.counts0, phases, wc, sigma_phi)
+    motor, mproblem, msol = fit_motor(
+        run.t_s, run.angle_rad(), run.counts0, phases, wc, run.resolution_rad
+    )
     checks.append(
         _rms_check(
             "wheel angle in the stick phases",

@@ -45,7 +45,7 @@ from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import Segment, segments_from
 from .stick import position_noise_m, still_noise_m, still_runs
-from .wheel import WheelConstants, fit_motor
+from .wheel import WheelConstants, encoder_noise_rad, fit_motor
 
 PLANAR_DEFAULT = ("mu", "M0_n_m", "k_n_m_s", "Ic_kg_m2")
 MODEL_RATE_HZ = 125.0
@@ -302,7 +302,7 @@ def fit_planar(
     sigma_th = max(position_noise_m(pose.theta_rad), MIN_HEADING_SIGMA_RAD)
     intervals = _still_intervals(run, sigma_xy, sigma_th)
     sigma_xy = max(still_noise_m(pose.t_s, pose.x_m, intervals, sigma_xy), 1e-6)
-    sigma_phi = run.resolution_rad / math.sqrt(12.0)
+    sigma_phi = encoder_noise_rad(run.resolution_rad)
     driven = int(np.argmax(turned))
     counts = run.counts0 if driven == 0 else run.counts1
     assert counts is not None
@@ -311,7 +311,9 @@ def fit_planar(
     sched = DutySchedule.from_rows(run.t_s, run.duty(driven))
     phases = stick_phases(run, sched, intervals)
     say(f"motor (wheel {driven}): {len(phases)} stick phases")
-    motor, mproblem, _s = fit_motor(run.t_s, run.angle_rad(driven), counts, phases, wc, sigma_phi)
+    motor, mproblem, _s = fit_motor(
+        run.t_s, run.angle_rad(driven), counts, phases, wc, run.resolution_rad
+    )
     params = base
     for name, value in (("M0_n_m", motor.m0_n_m), ("k_n_m_s", motor.k_n_m_s)):
         if name in names:

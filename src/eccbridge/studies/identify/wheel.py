@@ -29,6 +29,8 @@ from .gauss import Block, Solution, gauss_newton
 from .rundata import FloatArray
 
 MAX_STEP_S = 4e-3
+ENCODER_NOISE_FACTOR = 1.5
+"""The encoder's noise as a multiple of a uniform quantisation error's (see encoder_noise_rad)."""
 MIN_SAMPLES = 6
 """Distinct encoder readings a stick phase needs to take part (4 unknowns of its own + 2)."""
 
@@ -77,6 +79,18 @@ def informative(counts: np.ndarray) -> np.ndarray:
     starts = np.concatenate(([0], np.nonzero(np.diff(counts) != 0)[0] + 1))
     ends = np.concatenate((starts[1:], [counts.size]))
     return ((starts + ends - 1) // 2).astype(np.int64)
+
+
+def encoder_noise_rad(resolution_rad: float) -> float:
+    """The encoder angle's noise level: :data:`ENCODER_NOISE_FACTOR` times ``res/sqrt(12)``.
+
+    ``res/sqrt(12)`` is the standard deviation of an error uniform over one count. Least
+    squares on the count centres of a smooth, densely sampled angle is, however, biased by about
+    one standard error (the quantisation errors are a deterministic function of the angle, not
+    independent noise: measured on runs of the wheel alone, docs/identification.md), so the
+    intervals are taken on a noise that large.
+    """
+    return ENCODER_NOISE_FACTOR * resolution_rad / math.sqrt(12.0)
 
 
 def repeated_readings(counts: np.ndarray) -> np.ndarray:
@@ -326,9 +340,13 @@ def fit_motor(
     counts: np.ndarray,
     phases: Sequence[Phase],
     wc: WheelConstants,
-    sigma_rad: float,
+    resolution_rad: float,
 ) -> tuple[MotorFit, MotorProblem, Solution]:
-    """Gauss-Newton on (M0, k) and every phase's start state; see the module docstring."""
+    """Gauss-Newton on (M0, k) and every phase's start state; see the module docstring.
+
+    ``resolution_rad`` is one encoder count; the residuals are in units of
+    :func:`encoder_noise_rad` of it.
+    """
     use = usable_phases(counts, phases)
     if not use:
         raise UsageError(
@@ -343,7 +361,7 @@ def fit_motor(
             "the motor (M0, k) cannot be told apart in this run: its stick phases do not show "
             "the wheel at several speeds and duties (run examples/profiles/ident-line.toml)"
         ) from None
-    problem = MotorProblem(b, wc, sigma_rad, math.sqrt(12.0) * sigma_rad)
+    problem = MotorProblem(b, wc, encoder_noise_rad(resolution_rad), resolution_rad)
     loc = [np.array([a, w]) for a, w in zip(phi0, om0, strict=True)]
     sol = gauss_newton(problem, np.array([m0, k]), loc)
     cov = sol.normal.covariance() * sol.variance_scale
