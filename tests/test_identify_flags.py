@@ -143,7 +143,7 @@ def test_bad_track_and_bad_names(ident_run: tuple[TrueRig, Path], tmp_path: Path
     track = tmp_path / "track.csv"
     track.write_text("t_video_s,x_m\n0.0,0.0\n0.1,0.0\n")
     code, _out, err = fit(str(run), "--track", str(track))
-    assert code == 2 and "has no column t_s" in err and "synchronise" in err
+    assert code == 2 and "has no column t_s" in err and "on the run's clock" in err
     code, _out, err = fit(str(run), "--fit", "mu,friction")
     assert code == 2 and "'friction' is not one of them" in err
     code, _out, err = fit(str(tmp_path / "missing.csv"))

@@ -39,7 +39,13 @@ from .gauss import (
 from .rundata import FloatArray, RunData, require_wheel0_motion
 from .schedule import DutySchedule
 from .shooting import LineShooting, Prediction, Segment, segments_from
-from .stick import position_noise_m, still_noise_m, still_runs
+from .stick import (
+    MIN_JITTER_M,
+    MIN_POSE_SIGMA_M,
+    position_noise_m,
+    still_noise_m,
+    still_runs,
+)
 from .wheel import (
     MotorFit,
     MotorProblem,
@@ -54,8 +60,6 @@ from .wheel import (
 LINE_FITTABLE = ("mu", "M0_n_m", "k_n_m_s")
 MODEL_RATE_HZ = 125.0
 """The model is compared with the wheel angle at about this rate (every n-th row)."""
-MIN_POSE_SIGMA_M = 1e-6
-"""Floor of the position noise (ground truth without added noise is exact to rounding)."""
 RMS_LIMIT = 2.0
 """A channel whose residual RMS exceeds this many noise levels is not explained by the model."""
 SIDEWAYS_LIMIT_M = 0.002
@@ -724,7 +728,7 @@ def fit_line(
 
     # ---------------------------------------------------------------- stage 1: the motor
     if pose is not None:
-        sigma_x = max(position_noise_m(pose.x_m), MIN_POSE_SIGMA_M)
+        sigma_x = max(position_noise_m(pose.x_m), MIN_JITTER_M)
         intervals = still_runs(pose.t_s, pose.x_m, sigma_x)
         sigma_x = max(still_noise_m(pose.t_s, pose.x_m, intervals, sigma_x), MIN_POSE_SIGMA_M)
         checks += sideways_checks(run)

@@ -44,13 +44,21 @@ from .linefit import (
 from .rundata import FloatArray, RunData
 from .schedule import DutySchedule
 from .shooting import Segment, segments_from
-from .stick import position_noise_m, still_noise_m, still_runs
+from .stick import (
+    MIN_JITTER_M,
+    MIN_POSE_SIGMA_M,
+    position_noise_m,
+    still_noise_m,
+    still_runs,
+)
 from .wheel import WheelConstants, encoder_noise_rad, fit_motor
 
 PLANAR_DEFAULT = ("mu", "M0_n_m", "k_n_m_s", "Ic_kg_m2")
 MODEL_RATE_HZ = 125.0
 MIN_HEADING_SIGMA_RAD = 1e-5
 MAX_STEPS = 200_000
+"""Step budget of each advance, always given: the native planar engine takes an advance
+without one, at the duties it already has, as a budget of 0 (its first step fails)."""
 LOCAL_STEP = (1e-5, 1e-4)
 
 
@@ -164,7 +172,12 @@ class PlanarProblem:
                 ti = float(t[i])
                 while tt < ti - 1e-12:
                     nxt = min(ti, _next_change(s0, tt), _next_change(s1, tt))
-                    rig.advance(nxt - tt, s0.at(tt), 0.0 if s1 is None else s1.at(tt))
+                    rig.advance(
+                        nxt - tt,
+                        s0.at(tt),
+                        0.0 if s1 is None else s1.at(tt),
+                        max_steps=MAX_STEPS,  # always given: see MAX_STEPS
+                    )
                     tt = nxt
                 st = rig.state
                 om = st.omega1_rad_s if w_out == 0 else st.omega2_rad_s
@@ -298,10 +311,10 @@ def fit_planar(
     turned = [int(np.ptp(c)) if c is not None else 0 for c in (run.counts0, run.counts1)]
     if max(turned) < 8:
         raise UsageError(f"no motion in {run.path}: neither wheel's encoder moved")
-    sigma_xy = max(position_noise_m(pose.x_m), 1e-6)
+    sigma_xy = max(position_noise_m(pose.x_m), MIN_JITTER_M)
     sigma_th = max(position_noise_m(pose.theta_rad), MIN_HEADING_SIGMA_RAD)
     intervals = _still_intervals(run, sigma_xy, sigma_th)
-    sigma_xy = max(still_noise_m(pose.t_s, pose.x_m, intervals, sigma_xy), 1e-6)
+    sigma_xy = max(still_noise_m(pose.t_s, pose.x_m, intervals, sigma_xy), MIN_POSE_SIGMA_M)
     sigma_phi = encoder_noise_rad(run.resolution_rad)
     driven = int(np.argmax(turned))
     counts = run.counts0 if driven == 0 else run.counts1

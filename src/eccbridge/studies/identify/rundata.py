@@ -1,9 +1,12 @@
 """A recorded run as arrays: the columns identification needs, checked once, named when missing.
 
 The run is the CSV of ``eccbridge run`` (docs/host.md: ``t_s, seq, enc0, enc1, ..., duty0,
-duty1, ...`` and, from a rig with a pose source, ``x_m, y_m, theta_rad``). The body's pose can
-also come from a separate track CSV (the tracker's output on device time: ``t_s, x_m`` and
-optionally ``y_m, theta_rad``; rows marked lost or holding ``nan`` are dropped, never filled in).
+duty1, ...`` and, from a rig with a pose source, ``x_m, y_m, theta_rad``), or the run and a
+tracked video merged by ``eccbridge track VIDEO --run RUN.csv`` (a ``source`` column: the run's
+rows, and the camera's with ``cam_x_m, cam_y_m, cam_theta_rad, cam_status``; docs/tracking.md).
+The body's pose can also come from a separate track CSV on device time (``t_s, x_m`` and
+optionally ``y_m, theta_rad``, as ``eccbridge track --csv`` writes it). Rows whose status is not
+``ok`` (lost, or a duplicate frame), marked lost, or holding ``nan`` are dropped, never filled in.
 Every problem is one :class:`~eccbridge.errors.UsageError` line that names the file and what is
 missing, because a fit on half-read data would be a number without meaning.
 """
@@ -26,6 +29,11 @@ IntArray = npt.NDArray[np.int64]
 PWM_LEVELS = 255
 """The H-bridge's PWM resolution: the firmware applies ``round(|d|*255)/255`` with d's sign."""
 
+
+SYNC_FIRST = (
+    "put the track on the run's clock first (eccbridge track VIDEO --run RUN.csv --csv M.csv) "
+    "and fit M.csv"
+)
 
 DEFAULT_COUNTS_PER_REV = 1920
 """Encoder counts per revolution of the simulated rig (the CSV does not record it)."""
@@ -143,9 +151,18 @@ def _read_table(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
 
 
 def _column(
-    header: list[str], rows: list[list[str]], name: str, path: Path, *, need: str | None
+    header: list[str],
+    rows: list[list[str]],
+    name: str,
+    path: Path,
+    *,
+    need: str | None,
+    blank_is_nan: bool = False,
 ) -> FloatArray | None:
-    """Column ``name`` as floats; if missing None, or (``need``) a UsageError saying what for."""
+    """Column ``name`` as floats; if missing None, or (``need``) a UsageError saying what for.
+
+    An empty field is an error, or NaN with ``blank_is_nan`` (a pose a tracker did not find).
+    """
     if name not in header:
         if need is None:
             return None
@@ -154,7 +171,8 @@ def _column(
     out = np.empty(len(rows), dtype=np.float64)
     for i, row in enumerate(rows):
         try:
-            out[i] = float(row[j])
+            text = row[j]
+            out[i] = math.nan if blank_is_nan and not text.strip() else float(text)
         except IndexError:
             raise UsageError(f"{path}:{i + 2}: too few fields (no {name})") from None
         except ValueError:
@@ -162,18 +180,34 @@ def _column(
     return out
 
 
+def _text_column(header: list[str], rows: list[list[str]], name: str) -> list[str] | None:
+    if name not in header:
+        return None
+    j = header.index(name)
+    return [row[j].strip() if j < len(row) else "" for row in rows]
+
+
 def _pose_from(
-    header: list[str], rows: list[list[str]], path: Path, t: FloatArray, source: str
+    header: list[str],
+    rows: list[list[str]],
+    path: Path,
+    t: FloatArray,
+    source: str,
+    prefix: str = "",
 ) -> Pose | None:
-    x = _column(header, rows, "x_m", path, need=None)
+    """The pose in columns ``{prefix}x_m`` (``y_m``, ``theta_rad``, ``status``) of ``rows``."""
+    x = _column(header, rows, prefix + "x_m", path, need=None, blank_is_nan=True)
     if x is None:
         return None
-    y = _column(header, rows, "y_m", path, need=None)
-    th = _column(header, rows, "theta_rad", path, need=None)
+    y = _column(header, rows, prefix + "y_m", path, need=None, blank_is_nan=True)
+    th = _column(header, rows, prefix + "theta_rad", path, need=None, blank_is_nan=True)
     keep = np.isfinite(x)
-    lost = _column(header, rows, "lost", path, need=None)
+    lost = _column(header, rows, "lost", path, need=None) if not prefix else None
     if lost is not None:
         keep &= lost == 0
+    status = _text_column(header, rows, prefix + "status")
+    if status is not None:  # the tracker's: ok, lost, or duplicate (a frame filled in twice)
+        keep &= np.array([v == "ok" for v in status], dtype=bool)
     if y is not None:
         keep &= np.isfinite(y)
     if th is not None:
@@ -204,6 +238,11 @@ def load_run(
     if isinstance(counts_per_rev, bool) or counts_per_rev <= 0:
         raise UsageError(f"counts per revolution must be a positive integer, got {counts_per_rev}")
     header, rows = _read_table(path, "run")
+    camera_rows: list[list[str]] = []
+    source = _text_column(header, rows, "source")
+    if source is not None:  # eccbridge track VIDEO --run RUN.csv: the run's and camera's rows
+        camera_rows = [r for r, s in zip(rows, source, strict=True) if s == "camera"]
+        rows = [r for r, s in zip(rows, source, strict=True) if s == "run"]
     if not rows:
         raise UsageError(f"run {path} has a header but no rows")
     t = _column(header, rows, "t_s", path, need="the time of each row")
@@ -217,6 +256,13 @@ def load_run(
         if arr is not None and not np.all(np.abs(arr) <= 1.0 + 1e-6):
             raise UsageError(f"{path}: {name} has values outside [-1, 1]")
     pose = _pose_from(header, rows, path, t, f"{path} (x_m)")
+    if camera_rows:
+        tc = _column(header, camera_rows, "t_s", path, need="the camera's device time")
+        assert tc is not None
+        _check_times(tc, path)
+        pose = _pose_from(header, camera_rows, path, tc, f"{path} (camera)", prefix="cam_")
+        if pose is None:
+            raise UsageError(f"{path} has camera rows but no column cam_x_m")
     if track is not None:
         tpath = Path(track)
         th, trows = _read_table(tpath, "track")
@@ -225,11 +271,13 @@ def load_run(
             trows,
             "t_s",
             tpath,
-            need="the device time of each pose; synchronise "
-            "the track with the run first (eccbridge track VIDEO --run RUN.csv)",
+            need=f"the device time of each pose; {SYNC_FIRST}",
+            blank_is_nan=True,
         )
-        _column(th, trows, "x_m", tpath, need="the body's position")
+        _column(th, trows, "x_m", tpath, need="the body's position", blank_is_nan=True)
         assert tt is not None
+        if np.any(np.isnan(tt)):
+            raise UsageError(f"{tpath}: t_s is empty (the track is on video time); {SYNC_FIRST}")
         _check_times(tt, tpath)
         pose = _pose_from(th, trows, tpath, tt, str(tpath))
     return RunData(

@@ -26,6 +26,16 @@ MARGIN_S = 0.03
 START_MARGIN_S = 0.06
 """Kept off the start of a rest: a slide's slow end hides longer in the noise than its start."""
 MIN_STILL_S = 0.05
+MIN_JITTER_M = 1e-6
+"""Floor of the frame-to-frame noise, for telling rests (ground truth is exact to rounding)."""
+MIN_POSE_SIGMA_M = 25e-6
+"""Floor of the position's noise level in the fit: no tracker's position is better than this.
+
+A camera's error is mostly not frame-to-frame jitter but slowly varying with where the body is
+in the picture (calibration, the markers' edges): measured on the simulated camera (640x480,
+1.4 px/mm), 22 um RMS against the truth while frames of the rig at rest agree within 1 um. The
+jitter alone would make a camera's exact run look unexplained (residuals 12 times it).
+"""
 
 
 def position_noise_m(x: FloatArray) -> float:
