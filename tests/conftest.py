@@ -1,11 +1,17 @@
-"""Session fixtures shared by several test modules."""
+"""Shared test set-up, and session fixtures shared by several test modules."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 from identify_runs import IDENT_SHORT, TrueRig, record, with_pose_noise
+
+# Property tests check values, not speed: on a loaded 2-core CI machine an example can take
+# seconds, so no per-example deadline, and the same examples on every run.
+settings.register_profile("eccbridge", deadline=None, derandomize=True)
+settings.load_profile("eccbridge")
 
 
 @pytest.fixture(scope="session")

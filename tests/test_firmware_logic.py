@@ -14,18 +14,16 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from sketch_sources import LOGIC, ROOT, SKETCH
 from toolcheck import require_tool
 
-ROOT = Path(__file__).parents[1]
-SKETCH = ROOT / "firmware" / "arduino" / "eccbridge"
 UNIT = ROOT / "firmware" / "tests"
-LOGIC = ["control", "profile", "motion", "report", "device", "commands", "protocol"]
 FLAGS = ["-std=c++11", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-Wshadow"]
 
 
 def build(out: Path, defines: list[str]) -> Path:
     gxx = require_tool("g++")
-    sources = [SKETCH / f"{name}.cpp" for name in LOGIC]
+    sources = list(LOGIC)
     sources += [*sorted(UNIT.glob("test_*.cpp")), UNIT / "support.cpp"]
     cmd = [gxx, *FLAGS, *defines, f"-I{SKETCH}", f"-I{UNIT}", "-o", str(out)]
     cmd += [*(str(s) for s in sources), "-lm"]
@@ -74,6 +72,8 @@ GROUPS = {
     "pwm8": "8-bit PWM from the duty",
     "quadrature": "x4 quadrature decoding table",
     "codec": "byte-wise CRC, payload-size tables and the interrupt's ESTOP check vs references",
+    "sync": "sync output: pattern from the seed, edges numbered and timed, on/off, flag",
+    "settings": "settings record: defaults, checks, store, reboot, corrupt, migration, in force",
 }
 
 
