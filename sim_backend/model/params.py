@@ -194,6 +194,8 @@ def read_toml_values(path: str | Path, names: Iterable[str], unknown: Any) -> Ov
     """
     path = Path(path)
     known = set(names)
+    if path.exists() and not path.is_file():  # a directory, or a device that never ends
+        raise UsageError(f"cannot read parameter file {path}: not a regular file")
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)

@@ -79,6 +79,8 @@ def load_library(path: Path | None = None) -> dict[str, Surface]:
     path = library_path() if path is None else path
     if not path.exists():
         return lib
+    if not path.is_file():  # a directory, or a device that never ends
+        raise UsageError(f"cannot read surface library {path}: not a regular file")
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)

@@ -134,6 +134,8 @@ def applied_duty(duty: FloatArray) -> FloatArray:
 
 
 def _read_table(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
+    if path.exists() and not path.is_file():  # a directory, or a device that never ends
+        raise UsageError(f"cannot read {what} {path}: not a regular file")
     try:
         fh = path.open(newline="", encoding="ascii")
     except OSError as exc:
