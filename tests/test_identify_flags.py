@@ -52,7 +52,7 @@ def turning_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_a_turning_planar_run_is_not_fitted_silently_by_the_line_model(turning_run: Path) -> None:
     code, out, err = fit(str(turning_run), "--out", str(turning_run.with_suffix(".toml")))
-    assert code == 8, err
+    assert code == 10, err
     assert err.startswith("eccbridge: error: the line model does not explain")
     assert "sideways" in err and len(err.strip().splitlines()) == 1
     assert "FAILED" in out  # the table and the checks are shown first
@@ -69,7 +69,7 @@ def test_a_slipping_wheel_is_flagged_by_its_residuals(ident_run: tuple[TrueRig, 
 
     bad = rewrite(run, run.with_name("slip.csv"), {"enc0": slip})
     code, out, err = fit(str(bad), "--json")
-    assert code == 8
+    assert code == 10
     assert "wheel's own equation does not hold" in err
     doc = json.loads(out)
     assert doc["explained"] is False

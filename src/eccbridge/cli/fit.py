@@ -5,7 +5,7 @@ The line model (default) fits mu, M0 and k of a run of the longitudinal wheel; t
 (docs/identification.md). Standard output gets the table (or ``--json``); progress goes to
 standard error on a terminal. Bad input (a missing column, no motion, a run that cannot
 identify what was asked) is one line and exit code 2; a model that does not explain the run is
-reported after the table, no parameter file is written, and the exit code is 8.
+reported after the table, no parameter file is written, and the exit code is 10.
 """
 
 from __future__ import annotations

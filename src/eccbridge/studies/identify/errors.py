@@ -12,4 +12,4 @@ class ModelMismatchError(EccbridgeError):
     that make the case; no parameter file is written.
     """
 
-    exit_code = 8
+    exit_code = 10
