@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.values import FINITE, PARAM, overrides_of
+from eccbridge.cli.values import FRICTION, PARAM, overrides_of
 from eccbridge.errors import UsageError
 
 
@@ -89,8 +89,9 @@ def _options(func: Any) -> Any:
     "--tcp binds beyond loopback.",
 )
 @click.option(
-    "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
-)
+    "--mu", type=FRICTION, default=None, metavar="X|SURFACE",
+    help="Friction coefficient, or a surface of the library (glass, ...) [Table 3: 0.3].",
+)  # fmt: skip
 @click.option(
     "--param",
     "params",
