@@ -1,34 +1,49 @@
-"""``eccbridge goto``: drive the body to a target displacement with the host loop, and stop.
+"""``eccbridge goto``: drive the body to a target and stop there, with the host loop.
 
-The host's control loop (:mod:`eccbridge.control.loop`) runs the goto controller
-(:mod:`eccbridge.control.goto`) on the rig with the device in the loop; the command adds what a
-rig command has (one line per failure, wheels stopped on every way out, CSV, progress on standard
-error, a summary on standard output).
+Two forms: ``--target M`` drives along the case's axis to a displacement from where it is
+(:mod:`eccbridge.control.goto`, the longitudinal wheel only); ``--x X --y Y [--heading DEG]``
+drives to a pose in the pose source's frame with both wheels (:mod:`eccbridge.control.planar`).
+The command adds what a rig command has (one line per failure, wheels stopped on every way out,
+CSV, progress on standard error, a summary on standard output).
 """
 
 from __future__ import annotations
 
-import sys
+import math
 from pathlib import Path
 
 import click
 
-from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
+from eccbridge.cli.rerunopts import rerun_options
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
-from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
+from eccbridge.cli.steeropts import (
+    motion_table,
+    planar_settings,
+    pose_text,
+    progress_printer,
+    recorded,
+    steering_options,
+)
+from eccbridge.control import (
+    GotoResult,
+    GotoSettings,
+    LoopStats,
+    Tick,
+    goto,
+    require_pose_source,
+)
 from eccbridge.control.goto import GotoController
+from eccbridge.control.planar import PoseResult, check_target, goto_pose
 from eccbridge.errors import UsageError
 from eccbridge.recording import CsvWriter
 
-PROGRESS_EVERY_S = 0.5
-"""Seconds of rig time between two progress lines."""
+LINE_TOLERANCE_M = 0.005
+PLANAR_TOLERANCE_M = 0.01
 
 
-def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
-    """The summary, one fact per line."""
-    loop = result.loop
+def summary_lines(result: GotoResult, csv: list[CsvWriter]) -> list[str]:
+    """The summary of a goto along x, one fact per line."""
     out = [
         f"target: {result.target_m:+.4f} m",
         f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, ground truth)",
@@ -36,37 +51,110 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
         f"time: {result.time_s:.2f} s, {result.approaches} approach(es)"
         + (", sense of rotation flipped after the first motion" if result.sign_flipped else ""),
         f"revolutions: w0 {result.revolutions:+.2f}",
+    ]
+    return out + loop_lines(result.loop, csv)
+
+
+def pose_summary_lines(result: PoseResult, csv: list[CsvWriter]) -> list[str]:
+    """The summary of a goto in the plane, one fact per line."""
+    r = result
+    head = (
+        "" if r.target_heading_rad is None else f", {math.degrees(r.target_heading_rad):+.1f} deg"
+    )
+    out = [
+        f"target: ({r.target_x_m:+.4f} m, {r.target_y_m:+.4f} m{head})",
+        f"start: ({r.start.x_m:+.4f} m, {r.start.y_m:+.4f} m, "
+        f"{math.degrees(r.start.theta_rad):+.1f} deg)",
+        f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, "
+        f"{math.degrees(r.end.theta_rad):+.1f} deg)",
+        f"error: {r.distance_m * 1e3:.1f} mm, heading {math.degrees(r.heading_error_rad):+.1f} deg",
+        f"time: {r.time_s:.2f} s, {r.steps} step(s)",
+    ]
+    return out + loop_lines(r.loop, csv)
+
+
+def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
+    """The control loop's and the CSV's lines of a summary."""
+    out = [
         f"ticks: {loop.ticks} at {1.0 / loop.period_s:g} Hz, {loop.missed} missed, "
         f"{loop.commands_sent} commands sent",
         f"jitter: mean {loop.jitter_mean_s * 1e3:.2f} ms, rms {loop.jitter_rms_s * 1e3:.2f} ms, "
         f"max {loop.jitter_max_s * 1e3:.2f} ms",
     ]
-    if csv is not None:
-        out.append(f"csv: {csv.path} ({csv.rows} rows)")
+    out += [f"csv: {c.path} ({c.rows} rows)" for c in csv]
     return out
 
 
 @click.command(
     cls=OneLineCommand,
-    help="Drive the body to a target displacement TARGET (m, along its axis, from where it is) "
-    f"and stop within a tolerance; needs a position source (the simulated rig's ground truth). "
-    f"PORT: {PORT_HELP}",
+    help="Drive the body to a target and stop there: --target M along its axis (from where it "
+    "is), or --x X --y Y [--heading DEG] in the plane (the pose source's frame). Needs a "
+    f"position source (the simulated rig's ground truth). PORT: {PORT_HELP}",
 )
 @click.option("--port", required=True, help="The rig: device path or URL.")
-@click.option("--target", "target_m", type=float, required=True,
-              help="Target displacement in metres (negative: towards -x).")  # fmt: skip
-@click.option("--tolerance", "tolerance_m", type=float, default=0.005, show_default=True,
-              help="Stop within this many metres of the target (> 0).")  # fmt: skip
-@click.option("--timeout", "timeout_s", type=float, default=60.0, show_default=True,
-              help="Give up after this many seconds (exit code 7).")  # fmt: skip
-@click.option("--rate", "rate_hz", type=float, default=50.0, show_default=True,
-              help="Control loop rate in Hz (telemetry: max(100, rate)).")  # fmt: skip
-@click.option("--max-drive", "drive_max", type=float, default=1.0, show_default=True,
-              help="Duty far from the target.")  # fmt: skip
-@click.option("--min-drive", "drive_min", type=float, default=0.9, show_default=True,
-              help="Duty near the target (the model's case stops below ~0.87).")  # fmt: skip
-@click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Write every telemetry row to this CSV file.")  # fmt: skip
+@click.option(
+    "--target",
+    "target_m",
+    type=float,
+    default=None,
+    help="Target displacement along the case's axis in metres (negative: towards -x).",
+)
+@click.option("--x", "x_m", type=float, default=None, help="Target x in metres (with --y).")
+@click.option("--y", "y_m", type=float, default=None, help="Target y in metres (with --x).")
+@click.option(
+    "--heading",
+    "heading_deg",
+    type=float,
+    default=None,
+    help="Target heading in degrees from +x (with --x/--y; default: any).",
+)
+@click.option(
+    "--tolerance",
+    "tolerance_m",
+    type=float,
+    default=None,
+    help=f"Stop within this many metres of the target (> 0; default "
+    f"{LINE_TOLERANCE_M} along x, {PLANAR_TOLERANCE_M} in the plane).",
+)
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=float,
+    default=None,
+    help="Give up after this many seconds (exit code 7; default 60 along x, 120 in the plane).",
+)
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=float,
+    default=50.0,
+    show_default=True,
+    help="Control loop rate in Hz (telemetry: max(100, rate)).",
+)
+@click.option(
+    "--max-drive",
+    "drive_max",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Duty far from the target (--target).",
+)
+@click.option(
+    "--min-drive",
+    "drive_min",
+    type=float,
+    default=0.9,
+    show_default=True,
+    help="Duty near the target (--target; the model's case stops below ~0.87).",
+)
+@steering_options
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write every telemetry row to this CSV file.",
+)
 @click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
 @rerun_options
 @baud_option
@@ -74,12 +162,19 @@ def summary_lines(result: GotoResult, csv: CsvWriter | None) -> list[str]:
 @one_line_errors
 def command(
     port: str,
-    target_m: float,
-    tolerance_m: float,
-    timeout_s: float,
+    target_m: float | None,
+    x_m: float | None,
+    y_m: float | None,
+    heading_deg: float | None,
+    tolerance_m: float | None,
+    timeout_s: float | None,
     rate_hz: float,
     drive_max: float,
     drive_min: float,
+    heading_tolerance_deg: float,
+    latency_s: float,
+    table_path: Path | None,
+    model_params: tuple[str, ...],
     csv_path: Path | None,
     no_progress: bool,
     save_path: Path | None,
@@ -89,58 +184,66 @@ def command(
     reset_wait_s: float | None,
 ) -> None:
     """Check the inputs, open the rig, run goto, stop, summarise."""
-    if not abs(target_m) < float("inf"):
-        raise UsageError(f"--target must be a finite number, got {target_m}")
+    planar = x_m is not None or y_m is not None or heading_deg is not None
+    if planar == (target_m is not None):
+        raise UsageError("give either --target (along the axis) or --x and --y (in the plane)")
     if not 0 < rate_hz <= 1000:
         raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
-    settings = GotoSettings(
-        tolerance_m=tolerance_m, timeout_s=timeout_s, drive_max=drive_max, drive_min=drive_min
-    )
-    GotoController(target_m, settings)  # validates before the port is opened
-    csv: CsvWriter | None = None
+    if planar:
+        if x_m is None or y_m is None:
+            raise UsageError("--x and --y go together (and --heading with them)")
+        settings = planar_settings(
+            tolerance_m=PLANAR_TOLERANCE_M if tolerance_m is None else tolerance_m,
+            heading_tolerance_deg=heading_tolerance_deg,
+            timeout_s=120.0 if timeout_s is None else timeout_s,
+            latency_s=latency_s,
+        )
+        heading = None if heading_deg is None else math.radians(heading_deg)
+        check_target(x_m, y_m, heading)  # before the table is built and the port opened
+        table = motion_table(port, table_path, model_params)
+        what = f"goto ({x_m:+.4f}, {y_m:+.4f})"
+        with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
+            require_pose_source(rig)
+            meta = {"command": "goto", "profile": what + ("" if heading_deg is None else
+                    f" heading {heading_deg:g} deg"), "parameters": f"tolerance "
+                    f"{settings.tolerance_m} m, {heading_tolerance_deg} deg, timeout "
+                    f"{settings.timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
+            with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+                result = goto_pose(
+                    rig, x_m, y_m, heading, table, settings,
+                    rate_hz=rate_hz, telemetry_hz=max(100, int(rate_hz)),
+                    on_tick=progress_printer(what, no_progress, pose_text),
+                )  # fmt: skip
+        for line in pose_summary_lines(result, csv):
+            click.echo(line)
+        return
+    assert target_m is not None
+    if not abs(target_m) < float("inf"):
+        raise UsageError(f"--target must be a finite number, got {target_m}")
+    tol = LINE_TOLERANCE_M if tolerance_m is None else tolerance_m
+    line_settings = GotoSettings(
+        tolerance_m=tol, timeout_s=60.0 if timeout_s is None else timeout_s,
+        drive_max=drive_max, drive_min=drive_min,
+    )  # fmt: skip
+    GotoController(target_m, line_settings)  # validates before the port is opened
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
         require_pose_source(rig)
-        assert rig.info is not None
-        if csv_path is not None:
-            csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
-            rig.add_listener(csv)
-        shown = [-PROGRESS_EVERY_S]
         start: list[float] = []
 
-        def progress(tick: Tick, stats: LoopStats) -> None:
-            if tick.pose is not None and not start:
+        def where(tick: Tick) -> str:
+            assert tick.pose is not None
+            if not start:
                 start.append(tick.pose.x_m)
-            if no_progress or tick.t_s - shown[0] < PROGRESS_EVERY_S:
-                return
-            shown[0] = tick.t_s
-            where = "no pose yet"
-            if tick.pose is not None:
-                where = f"{tick.pose.x_m - start[0]:+.4f} m"
-            click.echo(
-                f"goto {target_m:+.4f} m: t {tick.t_s:6.2f} s, at {where}, "
-                f"{stats.ticks} ticks, {stats.missed} missed",
-                file=sys.stderr,
-            )
+            return f"at {tick.pose.x_m - start[0]:+.4f} m"
 
-        recording = None
-        try:
-            meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
-                    "parameters": f"tolerance {tolerance_m} m, timeout {timeout_s} s, "
-                    f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
-            recording = start_recording(rig, save_path, viewer, meta)
-            result = goto(
-                rig,
-                target_m,
-                settings,
-                rate_hz=rate_hz,
+        meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
+                "parameters": f"tolerance {tol} m, timeout {line_settings.timeout_s} s, "
+                f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
+        with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+            result1 = goto(
+                rig, target_m, line_settings, rate_hz=rate_hz,
                 telemetry_hz=max(100, int(rate_hz)),
-                on_tick=progress,
-            )
-        finally:
-            if csv is not None:
-                rig.remove_listener(csv)
-            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
-            if csv is not None:
-                csv.close()
-    for line in summary_lines(result, csv):
+                on_tick=progress_printer(f"goto {target_m:+.4f} m", no_progress, where),
+            )  # fmt: skip
+    for line in summary_lines(result1, csv):
         click.echo(line)
