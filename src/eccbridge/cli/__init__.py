@@ -21,7 +21,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "info": ("info", "Handshake with a rig and print what it reports."),
     "stop": ("stop", "Stop both wheels of a rig."),
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
-    "goto": ("goto", "Drive the body to a target displacement and stop there."),
+    "goto": ("goto", "Drive the body to a displacement or to a pose in the plane; stop there."),
+    "follow": ("follow", "Drive the body along a path of waypoints and stop at its end."),
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
 }

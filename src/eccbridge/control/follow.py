@@ -3,9 +3,11 @@
 
 The follower keeps its progress along the path (the body's projection near where it was), steers
 for a carrot ``lookahead_m`` further on, and hands over to the goto controller for the last
-waypoint. Cross-track error: the distance from the body's centre to the path, sampled every
-``CROSS_TRACK_SPACING_M`` of the body's travel (so waiting does not dilute it and a slide does
-not count more than its length).
+waypoint: first its position, then, when the path gives one, its heading (a turn in place moves
+the body's centre off the path, and that last manoeuvre is not path following). Cross-track
+error: the distance from the body's centre to the path until the last waypoint is reached,
+sampled every ``CROSS_TRACK_SPACING_M`` of the body's travel (so waiting does not dilute it and a
+slide does not count more than its length).
 """
 
 from __future__ import annotations
@@ -73,23 +75,39 @@ class PathFollowController(Steering):
         self.path = path
         self.progress_m = 0.0
         end_x, end_y = path.points[-1]
+        # the end: first its position (still on the path), then, if asked, its heading
+        self.arrive = PlanarGotoController(end_x, end_y, None, table, counts_per_rev, self.s)
         self.final = PlanarGotoController(
             end_x, end_y, path.final_heading_rad, table, counts_per_rev, self.s
         )
-        self._final_active = False
+        self._stage = 0  # 0 following, 1 arriving, 2 turning to the final heading
         self.cross_track = CrossTrack(path)
 
     def __call__(self, tick: Tick) -> WheelCommand | None:
-        if tick.pose is not None:
+        if tick.pose is not None and self._stage < 2:
             p = tick.pose
             window = 4.0 * self.s.lookahead_m
             self.progress_m = self.path.progress(p.x_m, p.y_m, self.progress_m, window)
             self.cross_track.add(p.x_m, p.y_m)
-        if self._final_active:
+        if self._stage == 1:
+            command = self.arrive(tick)
+            self.pose, self.t_s = self.arrive.pose, self.arrive.t_s
+            if not self.arrive.done:
+                return command
+            if self.path.final_heading_rad is None:
+                self.done = True
+                return command
+            self._stage = 2
+        if self._stage == 2:
             command = self.final(tick)
             self.pose, self.t_s, self.done = self.final.pose, self.final.t_s, self.final.done
             return command
         return super().__call__(tick)
+
+    @property
+    def end_steps(self) -> int:
+        """Steps of the two end stages."""
+        return self.arrive.steps_run + self.final.steps_run
 
     def settle_time(self) -> float:
         return self.s.quiet_s
@@ -100,8 +118,7 @@ class PathFollowController(Steering):
 
     def next_step(self, pose: Pose, counts: tuple[int, int]) -> WheelCommand | None:
         if self.progress_m + self.s.lookahead_m >= self.path.length_m:
-            self._final_active = True
-            self.final.start_pose = self.start_pose
+            self._stage = 1
             return STOPPED
         gx, gy = self.carrot()
         plan = self.planner.plan_to(pose.x_m, pose.y_m, pose.theta_rad, gx, gy, None)
@@ -157,5 +174,5 @@ def follow(
     dist, head = ctl.final.errors(ctl.pose)
     return FollowResult(
         path, ctl.start_pose, ctl.pose, ctl.cross_track.rms_m, ctl.cross_track.max_m, dist, head,
-        ctl.steps_run + ctl.final.steps_run, stats.duration_s, stats,
+        ctl.steps_run + ctl.end_steps, stats.duration_s, stats,
     )  # fmt: skip

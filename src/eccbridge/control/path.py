@@ -115,11 +115,11 @@ def _num(value: Any, where: str) -> float:
 
 def load_path(path: FsPath) -> Path:
     """A path from a CSV or TOML file of waypoints (module notes)."""
-    name = f"path {path}"
+    name = str(path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise UsageError(f"cannot read {name}: {exc.strerror or exc}") from None
+        raise UsageError(f"cannot read path {name}: {exc.strerror or exc}") from None
     points: list[tuple[float, float]] = []
     heading: float | None = None
     if path.suffix.lower() == ".toml":

@@ -1,0 +1,151 @@
+"""``eccbridge follow PATH``: drive the body along waypoints (CSV or TOML) and stop at the end.
+
+The path follower of :mod:`eccbridge.control.follow` runs in the host loop with the device in the
+loop; the command adds what a rig command has (one line per failure, wheels stopped on every way
+out, CSV, progress on standard error, a summary with the cross-track error on standard output).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import click
+
+from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.goto import PLANAR_TOLERANCE_M, loop_lines
+from eccbridge.cli.rerunopts import rerun_options
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.steeropts import (
+    motion_table,
+    planar_settings,
+    pose_text,
+    progress_printer,
+    recorded,
+    steering_options,
+)
+from eccbridge.control import require_pose_source
+from eccbridge.control.follow import CROSS_TRACK_SPACING_M, FollowResult, follow
+from eccbridge.control.path import load_path
+from eccbridge.errors import UsageError
+from eccbridge.recording import CsvWriter
+
+
+def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
+    """The summary, one fact per line."""
+    r = result
+    end_x, end_y = r.path.points[-1]
+    head = ""
+    if r.path.final_heading_rad is not None:
+        head = f", {math.degrees(r.path.final_heading_rad):+.1f} deg"
+    out = [
+        f"path: {r.path.name}, {len(r.path.points)} waypoints, {r.path.length_m:.3f} m",
+        f"end: ({end_x:+.4f} m, {end_y:+.4f} m{head})",
+        f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, {math.degrees(r.end.theta_rad):+.1f} "
+        f"deg), error {r.end_distance_m * 1e3:.1f} mm, heading "
+        f"{math.degrees(r.end_heading_error_rad):+.1f} deg",
+        f"cross-track: rms {r.cross_track_rms_m * 1e3:.1f} mm, max {r.cross_track_max_m * 1e3:.1f}"
+        f" mm (every {CROSS_TRACK_SPACING_M * 1e3:g} mm of travel)",
+        f"time: {r.time_s:.2f} s, {r.steps} step(s)",
+    ]
+    return out + loop_lines(r.loop, csv)
+
+
+@click.command(
+    cls=OneLineCommand,
+    help="Drive the body along the waypoints of PATH (CSV with x_m,y_m[,heading_deg] columns, or "
+    "TOML [[waypoint]] tables; a heading only on the last) and stop at its end. Needs a position "
+    f"source (the simulated rig's ground truth). PORT: {PORT_HELP}",
+)
+@click.argument("path_file", metavar="PATH", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--port", required=True, help="The rig: device path or URL.")
+@click.option(
+    "--tolerance",
+    "tolerance_m",
+    type=float,
+    default=PLANAR_TOLERANCE_M,
+    show_default=True,
+    help="Stop within this many metres of the last waypoint.",
+)
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=float,
+    default=300.0,
+    show_default=True,
+    help="Give up after this many seconds (exit code 7).",
+)
+@click.option(
+    "--lookahead",
+    "lookahead_m",
+    type=float,
+    default=0.03,
+    show_default=True,
+    help="Steer for the point this many metres ahead along the path.",
+)
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=float,
+    default=50.0,
+    show_default=True,
+    help="Control loop rate in Hz (telemetry: max(100, rate)).",
+)
+@steering_options
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write every telemetry row to this CSV file.",
+)
+@click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@rerun_options
+@baud_option
+@connect_options
+@one_line_errors
+def command(
+    path_file: Path,
+    port: str,
+    tolerance_m: float,
+    timeout_s: float,
+    lookahead_m: float,
+    rate_hz: float,
+    heading_tolerance_deg: float,
+    latency_s: float,
+    table_path: Path | None,
+    model_params: tuple[str, ...],
+    csv_path: Path | None,
+    no_progress: bool,
+    save_path: Path | None,
+    viewer: bool,
+    baud: int,
+    connect_timeout_s: float,
+    reset_wait_s: float | None,
+) -> None:
+    """Read the path, open the rig, follow, stop, summarise."""
+    if not 0 < rate_hz <= 1000:
+        raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
+    path = load_path(path_file)
+    settings = planar_settings(
+        tolerance_m=tolerance_m,
+        heading_tolerance_deg=heading_tolerance_deg,
+        timeout_s=timeout_s,
+        latency_s=latency_s,
+        lookahead_m=lookahead_m,
+    )
+    table = motion_table(port, table_path, model_params)
+    what = f"follow {path_file.name}"
+    with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
+        require_pose_source(rig)
+        meta = {"command": "follow", "profile": f"{what} ({path.length_m:.3f} m)",
+                "parameters": f"tolerance {tolerance_m} m, lookahead {lookahead_m} m, "
+                f"timeout {timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
+        with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+            result = follow(
+                rig, path, table, settings, rate_hz=rate_hz,
+                telemetry_hz=max(100, int(rate_hz)),
+                on_tick=progress_printer(what, no_progress, pose_text),
+            )  # fmt: skip
+    for line in summary_lines(result, csv):
+        click.echo(line)
