@@ -15,6 +15,8 @@ sine       ``mean + amplitude * sin(2 pi t / period_s)``    mean, amplitude, per
 square     ``mean +- amplitude``, back and forth            mean, amplitude, period_s
 phase      ``mean + amplitude * cos(phi - phase_deg)``:     mean, amplitude, phase_deg, points
            phase-locked to the wheel's angle phi
+pulse      ``peak`` while phi is within ``width_deg`` after  base, peak, start_deg, width_deg
+           ``start_deg``, else ``base``: locked to phi
 ========== ================================================ ==================================
 
 Why phase-locked modulation is first-class: in the paper's model the case moves because the
@@ -41,6 +43,7 @@ Inline syntax (command line), one wheel per ``;``-separated item, segments joine
     w0=duty.square:0:0.8:2@10s          +-0.8 every second (period 2 s), for 10 s
     w0=speed.phase:13.1:3@11rev         13.1 + 3 cos(phi) rad/s, 11 revolutions
     w0=speed.phase:13.1:3:90@11rev      ... with the modulation shifted by 90 degrees
+    w0=duty.pulse:-0.6:-1:200:120@11rev duty -1 from phi 200 to 320 degrees, else -0.6
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ from eccbridge.errors import EccbridgeError, UsageError
 
 MAX_SPEED_RAD_S = 40.0
 """The motors' speed limit (firmware ``MAX_SPEED_RAD_S``); higher setpoints are refused."""
-KINDS = ("constant", "ramp", "trapezoid", "sine", "square", "phase")
+KINDS = ("constant", "ramp", "trapezoid", "sine", "square", "phase", "pulse")
 DRIVES = ("duty", "speed")
 _PARAMS: dict[str, tuple[str, ...]] = {
     "constant": ("value",),
@@ -67,12 +70,15 @@ _PARAMS: dict[str, tuple[str, ...]] = {
     "sine": ("mean", "amplitude", "period_s"),
     "square": ("mean", "amplitude", "period_s"),
     "phase": ("mean", "amplitude", "phase_deg", "points"),
+    "pulse": ("base", "peak", "start_deg", "width_deg"),
 }
 _DEFAULTS: dict[str, float] = {"phase_deg": 0.0, "points": 24.0, "mean": 0.0, "start": 0.0}
 _COMMON = ("kind", "drive", "duration_s", "revolutions")
 TABLE_POINTS_DEFAULT = 24
 SQUARE_EDGE = 0.01
 """Fraction of a square wave's period spent on each edge (the table interpolates linearly)."""
+PULSE_EDGE_DEG = 3.0
+"""Wheel angle spent on each edge of a pulse (the table interpolates linearly)."""
 REV_CAP_FACTOR = 3.0
 """Device-side cap of a revolution-counted segment, in multiples of its expected duration."""
 NOMINAL_SPEED_AT_FULL_DUTY = 12.8
@@ -115,6 +121,13 @@ class Segment:
             raise UsageError(f"{where}: revolutions must be > 0, got {self.revolutions:g}")
         if self.kind in ("sine", "square") and not self.params["period_s"] > 0:
             raise UsageError(f"{where}: period_s must be > 0, got {self.params['period_s']:g}")
+        if self.kind == "pulse":
+            width = self.params["width_deg"]
+            if not 4 * PULSE_EDGE_DEG <= width <= 360 - 4 * PULSE_EDGE_DEG:
+                raise UsageError(
+                    f"{where}: width_deg must be in [{4 * PULSE_EDGE_DEG:g}, "
+                    f"{360 - 4 * PULSE_EDGE_DEG:g}], got {width:g}"
+                )
         if self.kind == "phase":
             n = self.params["points"]
             if n != int(n) or not 2 <= n <= 255:
@@ -145,6 +158,8 @@ class Segment:
             return min(q["start"], q["end"]), max(q["start"], q["end"])
         if self.kind == "trapezoid":
             return min(0.0, q["peak"]), max(0.0, q["peak"])
+        if self.kind == "pulse":
+            return min(q["base"], q["peak"]), max(q["base"], q["peak"])
         amp = abs(q["amplitude"])
         return q["mean"] - amp, q["mean"] + amp
 
@@ -157,6 +172,8 @@ class Segment:
             return (q["start"] + q["end"]) / 2
         if self.kind == "trapezoid":
             return q["peak"]
+        if self.kind == "pulse":
+            return q["base"] + (q["peak"] - q["base"]) * q["width_deg"] / 360.0
         return q["mean"]
 
     def expected_s(self) -> float:
@@ -228,6 +245,9 @@ def compile_segment(seg: Segment, max_points: int, *, hold: bool) -> Table:
         ]
         kind = p.ProfileKind.DUTY_ANGLE if duty else p.ProfileKind.SPEED_ANGLE
         return Table(kind, tuple(pts), hold_opt, cap)
+    if seg.kind == "pulse":
+        kind = p.ProfileKind.DUTY_ANGLE if duty else p.ProfileKind.SPEED_ANGLE
+        return Table(kind, pulse_points(q), hold_opt, cap)
     if seg.kind == "constant":
         if seg.revolutions is not None:  # a constant on the angle: runs until the cap or the count
             kind = p.ProfileKind.DUTY_ANGLE if duty else p.ProfileKind.SPEED_ANGLE
@@ -256,6 +276,18 @@ def compile_segment(seg: Segment, max_points: int, *, hold: bool) -> Table:
     hi, lo = q["mean"] + q["amplitude"], q["mean"] - q["amplitude"]
     pts = [(0.0, hi), (period / 2 - e, hi), (period / 2, lo), (period - e, lo), (period, hi)]
     return Table(time_kind, tuple(pts), repeat, cap)
+
+
+def pulse_points(q: Mapping[str, float]) -> tuple[tuple[float, float], ...]:
+    """The angle table of a pulse: four corners, wrapped into [0, 2 pi) and sorted."""
+    start, width, edge = q["start_deg"], q["width_deg"], PULSE_EDGE_DEG
+    corners = [
+        (start, q["base"]),
+        (start + edge, q["peak"]),
+        (start + width - edge, q["peak"]),
+        (start + width, q["base"]),
+    ]
+    return tuple(sorted((math.radians(a % 360.0), v) for a, v in corners))
 
 
 def _strictly_increasing(pts: list[tuple[float, float]]) -> list[tuple[float, float]]:

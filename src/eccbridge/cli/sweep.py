@@ -1,4 +1,11 @@
-"""``eccbridge sweep``: a grid of planar-model experiments over all cores; table and picture."""
+"""``eccbridge sweep``: a grid of planar-model experiments over any parameter; table and picture.
+
+The grid is the product of ``--param NAME=v1,v2,...`` (repeatable; ``--mu``, ``--duty`` and
+``--wheel`` are short for those names), run on local processes or a Dask cluster
+(``--scheduler``). Results stream in as runs finish: the progress bar moves, ``sweep.csv`` grows
+row by row, a run that fails is reported and retried once, and whatever stops the sweep, the
+outputs hold every result so far.
+"""
 
 from __future__ import annotations
 
@@ -9,53 +16,56 @@ from typing import TYPE_CHECKING
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.rerunopts import warn
+from eccbridge.cli.studyopts import executor_options
 from eccbridge.errors import UsageError
 
 if TYPE_CHECKING:
     from click._termui_impl import ProgressBar
 
-
-def _floats(text: str, what: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise UsageError(f"--{what}: expected comma-separated numbers, got {text!r}") from None
-    if not values:
-        raise UsageError(f"--{what}: no values")
-    return values
+TABLE2_MUS = "0.31,0.32,0.34,0.35,0.52"
 
 
-@click.command(cls=OneLineCommand, help="Run a grid of planar-model experiments over all cores.")
-@click.option(
-    "--mu",
-    "mus",
-    default="0.31,0.32,0.34,0.35,0.52",
-    show_default=True,
-    help="Friction coefficients (Table 2), comma-separated.",
-)
-@click.option(
-    "--duty",
-    "duties",
-    default="1,-1",
-    show_default=True,
-    help="Signed duties (sense of rotation), comma-separated.",
-)
-@click.option(
-    "--wheel",
-    "wheels",
-    default="long,trans",
-    show_default=True,
-    help="Which wheel: long, trans (comma-separated).",
-)
+def grid_axes(
+    params: tuple[str, ...],
+    profile: object | None,
+    short: list[tuple[str, str | None]],
+) -> list[tuple[str, list[str]]]:
+    """The grid's axes: ``--wheel``, ``--duty``, ``--mu`` (if given), then ``--param`` in
+    order. With neither ``--param`` nor ``--profile``: the paper's grid over what is missing of
+    wheel (both), duty (1, -1) and mu (Table 2). With only ``--profile``: Table 2's mu."""
+    from eccbridge.studies.sweep import parse_param
+
+    axes = []
+    for name, text in short:
+        if text is None:
+            if params or (profile is not None and name != "mu"):
+                continue
+            text = {"wheel": "long,trans", "duty": "1,-1", "mu": TABLE2_MUS}[name]
+        elif profile is not None and name != "mu":
+            raise UsageError(f"--{name}: with --profile the profile drives the wheels")
+        axes.append(parse_param(f"{name}={text}"))
+    return axes + [parse_param(p) for p in params]
+
+
+@click.command(cls=OneLineCommand, help="Run a grid of planar-model experiments over any "
+               "parameter, on all cores or a Dask cluster; table and picture.")  # fmt: skip
+@click.option("--param", "params", multiple=True, metavar="NAME=v1,v2,...",
+              help="One axis of the grid (repeatable): a planar-model parameter (mu, m1_kg, "
+              "h2_m, ...), duty, wheel or revs, or with --profile a segment parameter "
+              "(w0.mean, w1.2.peak).")  # fmt: skip
+@click.option("--profile", "profile_spec", default=None,
+              help="Run this profile (TOML file or inline) on the model instead of one wheel "
+              "at a duty.")  # fmt: skip
+@click.option("--mu", "mus", default=None, help=f"Short for --param mu=... (default with no "
+              f"--param: {TABLE2_MUS}, Table 2).")  # fmt: skip
+@click.option("--duty", "duties", default=None, help="Short for --param duty=... (default 1,-1).")
+@click.option("--wheel", "wheels", default=None,
+              help="Short for --param wheel=... (long, trans; default both).")  # fmt: skip
 @click.option("--revs", type=float, default=11.0, show_default=True, help="Revolutions per run.")
-@click.option("--workers", type=int, default=None, help="Processes (default: all cores).")
-@click.option(
-    "--max-steps",
-    type=int,
-    default=200_000,
-    show_default=True,
-    help="Step budget per run; a run beyond it is reported, not dropped.",
-)
+@executor_options
+@click.option("--max-steps", type=int, default=200_000, show_default=True,
+              help="Step budget per run; a run beyond it is reported, not dropped.")  # fmt: skip
 @click.option(
     "--out",
     "out_dir",
@@ -67,46 +77,71 @@ def _floats(text: str, what: str) -> list[float]:
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 @one_line_errors
 def command(
-    mus: str,
-    duties: str,
-    wheels: str,
+    params: tuple[str, ...],
+    profile_spec: str | None,
+    mus: str | None,
+    duties: str | None,
+    wheels: str | None,
     revs: float,
     workers: int | None,
+    scheduler: str | None,
     max_steps: int,
     out_dir: Path,
     no_progress: bool,
 ) -> None:
-    """Run the grid, write the table and the picture, print one summary line."""
-    from dataclasses import replace
-
-    from eccbridge.studies.sweep import grid, run_grid, write_outputs
+    """Build the grid, run it streaming, write the table and the picture, one summary line."""
+    from eccbridge import profiles
+    from eccbridge.studies.executors import ExecutorError, make_executor
+    from eccbridge.studies.sweep import StreamedCsv, SweepResult, run_sweep, sweep_cases
+    from eccbridge.studies.sweep import write_outputs as write
 
     if max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
-    cases = grid(
-        _floats(mus, "mu"),
-        _floats(duties, "duty"),
-        [w.strip() for w in wheels.split(",") if w.strip()],
-        revs,
-    )
-    cases = [replace(c, max_steps=max_steps) for c in cases]
+    profile = profiles.load(profile_spec) if profile_spec is not None else None
+    axes = grid_axes(params, profile, [("wheel", wheels), ("duty", duties), ("mu", mus)])
+    cases = sweep_cases(axes, profile, revs, max_steps)
+    results = []
+    streamed = None
     bar: ProgressBar[int]
-    with click.progressbar(
-        length=len(cases),
-        label="sweep",
-        file=sys.stderr,
-        show_eta=True,
-        hidden=no_progress or not sys.stderr.isatty(),
-    ) as bar:
-        done = [0]
+    with (
+        make_executor(scheduler, workers) as executor,
+        click.progressbar(
+            length=len(cases),
+            label=f"sweep on {executor.description}",
+            file=sys.stderr,
+            show_eta=True,
+            hidden=no_progress or not sys.stderr.isatty(),
+        ) as bar,
+    ):
+        done: dict[int, SweepResult] = {}
 
-        def on_progress(n: int, _total: int) -> None:
-            bar.update(n - done[0])
-            done[0] = n
+        def on_result(index: int, result: SweepResult) -> None:
+            nonlocal streamed
+            if streamed is None:
+                streamed = StreamedCsv(out_dir / "sweep.csv", [result])
+            streamed.add(result)
+            done[index] = result
+            if result.status.startswith("failed:"):
+                warn(f"run {index + 1} failed twice: {result.status[8:]}")
+            bar.update(1)
 
-        results = run_grid(cases, workers, on_progress)
-    csv_path, _md, svg_path = write_outputs(results, out_dir)
+        def on_retry(index: int, error: str) -> None:
+            warn(f"run {index + 1} failed ({error}); retrying once")
+
+        try:
+            results = run_sweep(cases, executor, on_result, on_retry)
+        except (ExecutorError, KeyboardInterrupt):
+            kept = [done[i] for i in sorted(done)]
+            if streamed is not None:
+                streamed.close()
+            if kept:
+                write(kept, out_dir)
+            raise
+        finally:
+            if streamed is not None:
+                streamed.close()
+    csv_path, _md, svg_path = write(results, out_dir)
     bad = sum(r.status != "ok" for r in results)
     click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)
