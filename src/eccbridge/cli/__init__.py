@@ -23,7 +23,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
     "goto": ("goto", "Drive the body to a displacement or to a pose in the plane; stop there."),
     "follow": ("follow", "Drive the body along a path of waypoints and stop at its end."),
-    "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
+    "sweep": ("sweep", "Run a grid of planar-model runs over any parameter; table and picture."),
+    "optimize": ("optimize", "Search wheel profiles for the best gait on a surface (Optuna)."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
 }
 

@@ -215,10 +215,15 @@ def run_profile_on_model(
     profile: Profile,
     *,
     warmup_revs: float = 2.0,
+    warmup_s: float | None = None,
     max_s: float = 120.0,
+    stall_s: float | None = 3.0,
     max_steps: int | None = 400_000,
 ) -> ProfileRun:
-    """Run ``profile`` from rest on the planar model with ``params`` (module notes)."""
+    """Run ``profile`` from rest on the planar model with ``params`` (module notes); the window
+    starts after ``warmup_s`` seconds when given, else after ``warmup_revs`` of the first wheel.
+    A first wheel that does not complete a revolution in ``stall_s`` ends the run (``stalled``:
+    the wheel only rocks), so a hopeless gait costs seconds, not the profile's safety cap."""
     rig = PlanarRig(params, max_steps=max_steps)
     drives = [_WheelDrive(profile.wheels.get(w, ()), profile.hold) for w in (0, 1)]
     ref = 0 if profile.wheels.get(0) else 1
@@ -233,13 +238,24 @@ def run_profile_on_model(
     window_start: tuple[PlanarState, float] | None = None
     path = 0.0
     status = "ok"
+    revs_seen, rev_at = 0, 0.0
     try:
         while not all(d.done for d in drives) and st.t_s < max_s:
             phis = (st.phi1_rad, st.phi2_rad)
             counts = [math.floor(phi / TAU * COUNTS_PER_REV) for phi in phis]
+            if abs(counts[ref]) >= (revs_seen + 1) * COUNTS_PER_REV:
+                revs_seen, rev_at = abs(counts[ref]) // COUNTS_PER_REV, st.t_s
+            elif stall_s is not None and st.t_s - rev_at > stall_s:
+                status = f"stalled: wheel {ref} turned no revolution in {stall_s:g} s"
+                break
             for w in (0, 1):
                 drives[w].tick(counts[w])
-            if window_start is None and abs(counts[ref]) >= warmup_revs * COUNTS_PER_REV:
+            warm = (
+                st.t_s >= warmup_s
+                if warmup_s is not None
+                else abs(counts[ref]) >= warmup_revs * COUNTS_PER_REV
+            )
+            if window_start is None and warm:
                 window_start = (st, energy)
             duties = [_pwm(drives[w].duty) for w in (0, 1)]
             omegas = (st.omega1_rad_s, st.omega2_rad_s)
@@ -258,7 +274,7 @@ def run_profile_on_model(
     except ModelError as exc:
         status = str(exc)
         end = st = rig.state
-    if st.t_s >= max_s and status == "ok":
+    if end.t_s >= max_s and status == "ok":
         status = f"the profile did not end within {max_s:g} s"
     w0, w_energy = window_start if window_start is not None else (start, 0.0)
     win = body_motion(w0, end)
