@@ -234,24 +234,24 @@ class DaskExecutor(Executor):
     """A Dask cluster: ``tcp://HOST:PORT`` or ``local:N`` (module notes)."""
 
     def __init__(self, scheduler: str, *, connect_timeout_s: float = 10.0) -> None:
+        n_local = 0
+        if scheduler.startswith("local:"):
+            text = scheduler.split(":", 1)[1]
+            n_local = int(text) if text.isdigit() else 0
+            if n_local < 1:
+                raise UsageError(f"--scheduler local:N needs N >= 1 workers, got {scheduler!r}")
+        elif not scheduler.startswith(("tcp://", "tls://")):
+            raise UsageError(f"--scheduler: expected tcp://HOST:PORT or local:N, got {scheduler!r}")
         dd = _distributed()
         self._quiet = _QuietLogs()  # the study reports failures itself, each in one line
         self.cluster: Any = None
         self.address = scheduler
-        if scheduler.startswith("local:"):
-            try:
-                n = int(scheduler.split(":", 1)[1])
-            except ValueError:
-                n = 0
-            if n < 1:
-                raise UsageError(f"--scheduler local:N needs N >= 1 workers, got {scheduler!r}")
+        if n_local:
             self.cluster = dd.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                n_workers=n_local, threads_per_worker=1, processes=True, host="127.0.0.1",
                 dashboard_address=None, silence_logs=logging.CRITICAL,
             )  # fmt: skip
             self.address = self.cluster.scheduler_address
-        elif not scheduler.startswith(("tcp://", "tls://")):
-            raise UsageError(f"--scheduler: expected tcp://HOST:PORT or local:N, got {scheduler!r}")
         try:
             self.client: Any = dd.Client(self.address, timeout=connect_timeout_s)
         except (OSError, TimeoutError) as exc:

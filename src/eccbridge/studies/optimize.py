@@ -593,10 +593,14 @@ def summary_lines(
     return out
 
 
-def measure_on_rig(rig: Any, best: GaitResult) -> float:
-    """Run the trial's profile on an open rig (ground truth as the pose) and measure its speed
-    over the same window as the prediction (SI units, the family's kind of motion)."""
+def measure_on_rig(rig: Any, best: GaitResult, pose_source: Any = None) -> float:
+    """Run the trial's profile on an open rig and measure its speed over the same window as the
+    prediction (SI units, the family's kind of motion); the pose comes from ``pose_source``
+    (a :data:`~eccbridge.control.loop.PoseSource`, default the device's ground truth)."""
     from eccbridge import profiles as pr
+    from eccbridge.control.loop import truth_pose
+
+    source = truth_pose if pose_source is None else pose_source
 
     info = rig.info
     assert info is not None
@@ -607,20 +611,21 @@ def measure_on_rig(rig: Any, best: GaitResult) -> float:
     rows: list[tuple[float, int, float, float, float]] = []
 
     def keep(sample: Any) -> None:
-        g = sample.truth
-        if g is not None:
+        pose = source(sample)
+        if pose is not None:
             t = sample.telemetry
-            rows.append((sample.t_s, t.enc0 if ref == 0 else t.enc1, g.x_m, g.y_m, g.theta_rad))
+            count = t.enc0 if ref == 0 else t.enc1
+            rows.append((sample.t_s, count, pose.x_m, pose.y_m, pose.theta_rad))
 
     rig.reset_encoders()
-    rig.set_telemetry(100, ground_truth=True)
+    rig.set_telemetry(100, ground_truth=pose_source is None)
     rig.add_listener(keep)
     try:
         pr.run_profile(rig, prof)
     finally:
         rig.remove_listener(keep)
     if not rows:
-        raise UsageError(f"{info.port}: no ground truth arrived; cannot measure the speed")
+        raise UsageError(f"{info.port}: no pose arrived; cannot measure the speed")
     t_first = rows[0][0]
     if trial.timed:
         assert trial.warmup_s is not None
