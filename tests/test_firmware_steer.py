@@ -1,0 +1,113 @@
+"""Steering and the gait search through the real firmware in simavr (lockstep).
+
+The firmware sends no ground truth (the harness has it), and the simulated camera of the
+tracking issue has not landed: the pose comes from the harness's body, read when the sample
+arrives, through a :data:`~eccbridge.control.loop.PoseSource`, so the controllers and the
+measurement use exactly the interface a camera or UDP source plugs into.
+
+The firmware runs about real time in simavr, so each case runs at one friction coefficient here
+(the goto at 0.31, the square at 0.35); the full matrix, both at both, is measured by
+``benchmarks/measure_steering.py`` and reported in docs/steering.md.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import eccbridge.rig.client as rig_client
+from eccbridge.control.follow import CrossTrack, follow
+from eccbridge.control.loop import Pose
+from eccbridge.control.path import Path as WaypointPath
+from eccbridge.control.planar import goto_pose, wrap
+from eccbridge.rig import Rig, Sample
+from eccbridge.studies import optimize as opt
+from eccbridge.studies.executors import LocalExecutor
+from eccbridge.studies.motion_table import build_motion_table
+from sim_backend.model.planar_params import PlanarParams
+
+sys.path.insert(0, str(Path(__file__).parent / "conformance"))
+from backends import firmware_elf
+
+SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
+
+
+@pytest.fixture
+def firmware_rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[float], Any]]:
+    """Opens ``sim://?firmware=...&lockstep=1&mu=MU``; yields ``(rig, pose_source, truths)``."""
+    elf = firmware_elf()
+    links: list[Any] = []
+    real_open = rig_client.open_port
+
+    def recording_open(port: str, baud: int = rig_client.DEFAULT_BAUD) -> Any:
+        opened = real_open(port, baud)
+        links.append(opened.link)  # type: ignore[attr-defined]
+        return opened
+
+    monkeypatch.setattr(rig_client, "open_port", recording_open)
+    opened: list[Rig] = []
+
+    def open_at(mu: float) -> tuple[Rig, Callable[[Sample | None], Pose | None], list[Pose]]:
+        rig = Rig.open(f"sim://?firmware={elf}&lockstep=1&mu={mu}")
+        opened.append(rig)
+        body = links[-1].device.body
+        seen: list[Pose] = []
+
+        def harness_pose(sample: Sample | None) -> Pose | None:
+            if sample is None:
+                return None
+            g = body.truth()
+            pose = Pose(sample.t_s, g.x_m, g.y_m, g.theta_rad, g.vx_m_s, g.contact == 0)
+            seen.append(pose)
+            return pose
+
+        return rig, harness_pose, seen
+
+    yield open_at
+    for rig in opened:
+        rig.close()
+
+
+def test_goto_a_pose_through_the_firmware(firmware_rig: Any) -> None:
+    mu = 0.31
+    rig, pose, _seen = firmware_rig(mu)
+    table = build_motion_table(PlanarParams(mu=mu))
+    result = goto_pose(rig, 0.15, 0.10, math.radians(90.0), table, pose_source=pose)
+    rig.sleep(0.3)
+    final = pose(rig.latest)
+    assert final is not None
+    print(
+        f"firmware, mu {mu}: {math.hypot(final.x_m - 0.15, final.y_m - 0.1) * 1e3:.1f} mm, "
+        f"{math.degrees(wrap(final.theta_rad - math.pi / 2)):+.1f} deg, {result.steps} steps"
+    )
+    assert math.hypot(final.x_m - 0.15, final.y_m - 0.10) <= 0.01
+    assert abs(math.degrees(wrap(final.theta_rad - math.pi / 2))) <= 5.0
+
+
+def test_follow_the_square_through_the_firmware(firmware_rig: Any) -> None:
+    mu = 0.35
+    rig, pose, seen = firmware_rig(mu)
+    result = follow(rig, SQUARE, build_motion_table(PlanarParams(mu=mu)), pose_source=pose)
+    ct = CrossTrack(SQUARE)
+    for p in seen:
+        ct.add(p.x_m, p.y_m)
+    print(f"firmware, mu {mu}: cross-track rms {ct.rms_m * 1e3:.1f} mm, {result.time_s:.1f} s")
+    assert ct.rms_m < 0.015 and math.hypot(seen[-1].x_m, seen[-1].y_m) <= 0.01
+
+
+def test_the_best_gait_runs_through_the_firmware_at_the_predicted_speed(
+    firmware_rig: Any,
+) -> None:
+    with LocalExecutor(2) as ex:
+        found = opt.search("pulse", "speed", PlanarParams(mu=0.31), ex, budget=6, revs=6.0,
+                           warmup_revs=1.0)  # fmt: skip
+    assert found.best is not None
+    rig, pose, _seen = firmware_rig(0.31)
+    measured = opt.measure_on_rig(rig, found.best, pose)
+    print(f"firmware: predicted {found.best.speed * 1e3:.2f} mm/s, measured {measured * 1e3:.2f}")
+    assert measured == pytest.approx(found.best.speed, rel=0.05)
