@@ -12,7 +12,10 @@ the outcomes so far have been yielded: the caller keeps them.
   resubmitted to a fresh pool (counted as an attempt).
 * :class:`DaskExecutor`: a Dask cluster, ``tcp://HOST:8786`` (started with ``dask scheduler`` and
   ``dask worker``) or ``local:N`` (a cluster of N worker processes on 127.0.0.1 started here).
-  Dask's ``distributed`` is the optional ``dask`` extra, imported only here.
+  Items travel in batches of about an eighth of a worker's share (Dask costs a few milliseconds
+  per task; a sweep's run is tens of milliseconds); a batch reports each item's value or error,
+  so one failed run is retried alone. Dask's ``distributed`` is the optional ``dask`` extra,
+  imported only here.
 
 The function and items are pickled to the workers: a plain module-level function of a small
 frozen dataclass (a sweep case, a gait trial) each.
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import math
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
@@ -204,6 +208,23 @@ class LocalExecutor(Executor):
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def batch_size(n_items: int, workers: int) -> int:
+    """Items per Dask task: about eight tasks per worker, so that Dask's few milliseconds per
+    task stay small against the runs while results still stream in steadily."""
+    return max(1, math.ceil(n_items / (8 * max(1, workers))))
+
+
+def run_batch(fn: Callable[[T], R], items: Sequence[T]) -> list[tuple[bool, Any]]:
+    """Run ``fn`` on each item in a worker: ``(True, value)`` or ``(False, error text)``."""
+    out: list[tuple[bool, Any]] = []
+    for item in items:
+        try:
+            out.append((True, fn(item)))
+        except Exception as exc:  # one item's failure must not lose its batch's others
+            out.append((False, _describe(exc)))
+    return out
+
+
 def _distributed() -> Any:
     """Dask's ``distributed`` module, or one clear line naming the extra."""
     try:
@@ -265,33 +286,43 @@ class DaskExecutor(Executor):
     def run(
         self, fn: Callable[[T], R], items: Sequence[T], on_retry: RetryHook | None = None
     ) -> Iterator[Outcome[T, R]]:
+        """As :meth:`Executor.run`; the items travel in batches (:func:`batch_size`), each
+        task returns its items' values or errors, and a failed item is retried alone."""
         dd = _distributed()
         attempts = [1] * len(items)
         done = 0
+        size = batch_size(len(items), self.workers)
+        chunks = {}
         try:
-            futures = self.client.map(fn, list(items), pure=False)
-            index = {f.key: i for i, f in enumerate(futures)}
-            pending = dd.as_completed(futures)
+            pending = dd.as_completed()
+            for first in range(0, len(items), size):
+                idx = list(range(first, min(first + size, len(items))))
+                fut = self.client.submit(run_batch, fn, [items[i] for i in idx], pure=False)
+                chunks[fut.key] = idx
+                pending.add(fut)
             for fut in pending:
-                i = index[fut.key]
+                idx = chunks.pop(fut.key)
                 if fut.status == "cancelled":
                     raise ExecutorError(self._lost(done, len(items), "its runs were cancelled"))
-                if fut.status == "error":
-                    error = _describe(fut.exception())
-                    if attempts[i] < MAX_ATTEMPTS:
+                if fut.status == "error":  # the task itself failed (a worker died with it)
+                    whole = _describe(fut.exception())
+                    answers: list[tuple[bool, Any]] = [(False, whole)] * len(idx)
+                else:
+                    answers = fut.result()
+                for i, (ok, value) in zip(idx, answers, strict=True):
+                    if ok:
+                        done += 1
+                        yield Outcome(i, items[i], value, None, attempts[i])
+                    elif attempts[i] < MAX_ATTEMPTS:
                         if on_retry is not None:
-                            on_retry(i, error)
+                            on_retry(i, value)
                         attempts[i] += 1
-                        retry = self.client.submit(fn, items[i], pure=False)
-                        index[retry.key] = i
+                        retry = self.client.submit(run_batch, fn, [items[i]], pure=False)
+                        chunks[retry.key] = [i]
                         pending.add(retry)
-                        continue
-                    done += 1
-                    yield Outcome(i, items[i], None, error, attempts[i])
-                    continue
-                value = fut.result()
-                done += 1
-                yield Outcome(i, items[i], value, None, attempts[i])
+                    else:
+                        done += 1
+                        yield Outcome(i, items[i], None, value, attempts[i])
         except ExecutorError:
             raise
         except (OSError, TimeoutError, dd.CancelledError) as exc:

@@ -1,0 +1,95 @@
+"""The steering matrix of docs/steering.md: goto (0.15 m, 0.10 m, 90 deg) and the 0.2 m square
+at mu 0.31 and 0.35, on the virtual device and through the firmware in simavr (lockstep).
+
+Run ``python benchmarks/measure_steering.py`` from the repository root (the firmware's ELF is
+built as the tests build it; about real time in simavr, so a few minutes). Every number comes
+from the body's true pose (the device's ground truth; the harness's body for the firmware, which
+sends none), sampled at each telemetry frame; the cross-track error every 5 mm of travel.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "conformance"))
+
+from backends import firmware_elf  # noqa: E402
+
+import eccbridge.rig.client as rig_client  # noqa: E402
+from eccbridge.control.follow import CrossTrack, follow  # noqa: E402
+from eccbridge.control.loop import Pose  # noqa: E402
+from eccbridge.control.path import Path as WaypointPath  # noqa: E402
+from eccbridge.control.planar import goto_pose, wrap  # noqa: E402
+from eccbridge.rig import Rig, Sample  # noqa: E402
+from eccbridge.studies.motion_table import build_motion_table  # noqa: E402
+from sim_backend.model.planar_params import PlanarParams  # noqa: E402
+
+SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
+LINKS: list[Any] = []
+_REAL_OPEN = rig_client.open_port
+
+
+def _recording_open(port: str, baud: int = rig_client.DEFAULT_BAUD) -> Any:
+    opened = _REAL_OPEN(port, baud)
+    LINKS.append(opened.link)
+    return opened
+
+
+rig_client.open_port = _recording_open  # type: ignore[assignment]
+
+
+def open_rig(url: str) -> tuple[Rig, Any, list[Pose]]:
+    """The rig, its pose source (the body's truth) and the poses it saw."""
+    rig = Rig.open(url)
+    body = LINKS[-1].device.body
+    seen: list[Pose] = []
+
+    def pose(sample: Sample | None) -> Pose | None:
+        if sample is None:
+            return None
+        g = body.truth()
+        p = Pose(sample.t_s, g.x_m, g.y_m, g.theta_rad, g.vx_m_s, g.contact == 0)
+        seen.append(p)
+        return p
+
+    return rig, pose, seen
+
+
+def main() -> None:
+    elf = firmware_elf()
+    print("| device | mu | goto: distance (mm) | heading (deg) | steps | time (s) "
+          "| square: cross-track rms (mm) | max (mm) | end (mm) | time (s) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for name, extra in (("virtual", ""), ("firmware in simavr", f"&firmware={elf}")):
+        for mu in (0.31, 0.35):
+            table = build_motion_table(PlanarParams(mu=mu))
+            url = f"sim://?lockstep=1&mu={mu}{extra}"
+            t0 = time.perf_counter()
+            rig, pose, _ = open_rig(url)
+            with rig:
+                g = goto_pose(rig, 0.15, 0.10, math.pi / 2, table, pose_source=pose)
+                rig.sleep(0.3)
+                end = pose(rig.latest)
+            assert end is not None
+            dist = math.hypot(end.x_m - 0.15, end.y_m - 0.10) * 1e3
+            head = math.degrees(wrap(end.theta_rad - math.pi / 2))
+            rig, pose, seen = open_rig(url)
+            with rig:
+                f = follow(rig, SQUARE, table, pose_source=pose)
+            ct = CrossTrack(SQUARE)
+            for p in seen:
+                ct.add(p.x_m, p.y_m)
+            back = math.hypot(seen[-1].x_m, seen[-1].y_m) * 1e3
+            print(f"| {name} | {mu:g} | {dist:.1f} | {head:+.1f} | {g.steps} | {g.time_s:.1f} "
+                  f"| {ct.rms_m * 1e3:.1f} | {ct.max_m * 1e3:.1f} | {back:.1f} | {f.time_s:.1f} |",
+                  flush=True)  # fmt: skip
+            print(f"  ({time.perf_counter() - t0:.0f} s wall)", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
