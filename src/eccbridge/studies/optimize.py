@@ -641,3 +641,79 @@ def measure_on_rig(rig: Any, best: GaitResult, pose_source: Any = None) -> float
     dth = end[4] - start[4]
     motion = {"axial": abs(bx), "lateral": abs(by), "turn": abs(dth)}[FAMILIES[trial.family].motion]
     return motion / (end[0] - start[0])
+
+
+# ------------------------------------------------------------------------------ the report
+
+
+def gait_report(
+    executor: Executor,
+    *,
+    budget: int = 30,
+    revs: float = 8.0,
+    warmup_revs: float = 2.0,
+    families: Sequence[str] = ("pulse", "phase"),
+    img_dir: Path | None = None,
+) -> list[str]:
+    """The table of docs/gaits.md: per surface of Table 2, the best speed and the best energy
+    per metre the one-wheel families reached, against forth's open-loop duty -1."""
+    from eccbridge.studies.sweep import TABLE2
+
+    lines = [
+        "| surface | mu | forth: speed (mm/s) | forth: energy (J/m) | best speed (mm/s) "
+        "| found by | best energy (J/m) | at speed (mm/s) | found by |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for surface, mu in TABLE2:
+        params = PlanarParams(mu=mu)
+        forth = baseline_forth(params, revs, warmup_revs)
+        found: dict[str, list[tuple[GaitResult, str]]] = {"speed": [], "efficiency": []}
+        for objective in found:
+            for family in families:
+                res = search(family, objective, params, executor, budget=budget, revs=revs,
+                             warmup_revs=warmup_revs)  # fmt: skip
+                if res.best is not None:
+                    found[objective].append((res.best, family))
+                if img_dir is not None and objective == "efficiency" and family == families[0]:
+                    slug = surface.lower().replace(" ", "-")
+                    write_svg(img_dir / f"gaits-{slug}.svg", pareto_picture(res, forth))
+        fast, fast_by = max(found["speed"], key=lambda b: b[0].speed)
+        cheap, cheap_by = min(found["efficiency"], key=lambda b: b[0].energy_per_unit)
+        lines.append(
+            f"| {surface} | {mu:g} | {forth.speed * 1e3:.2f} | {forth.energy_per_unit:.1f} "
+            f"| {fast.speed * 1e3:.2f} | {_label(fast, fast_by)} "
+            f"| {cheap.energy_per_unit:.1f} | {cheap.speed * 1e3:.2f} | {_label(cheap, cheap_by)} |"
+        )
+    return lines
+
+
+def _label(r: GaitResult, family: str) -> str:
+    vals = dict(r.trial.values)
+    if family == "pulse" and vals.get("base") == vals.get("peak") == 1.0:
+        return "pulse (= duty -1)"
+    text = ", ".join(f"{k} {v:.3g}" for k, v in r.trial.values)
+    return f"{family} ({text})"
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m eccbridge.studies.optimize --report``: print the table of docs/gaits.md."""
+    import argparse
+
+    from eccbridge.studies.executors import make_executor
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("--report", action="store_true", help="run the per-surface searches")
+    ap.add_argument("--budget", type=int, default=30)
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--img", type=Path, default=Path("docs/img"))
+    args = ap.parse_args(argv)
+    if not args.report:
+        ap.error("nothing to do (--report)")
+    with make_executor(args.scheduler, args.workers) as ex:
+        for line in gait_report(ex, budget=args.budget, img_dir=args.img):
+            print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()
