@@ -99,6 +99,10 @@ def command(
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
+    try:  # before the runs, which may take minutes: a bad --out fails at once
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out_dir}: {exc.strerror or exc}") from None
     profile = profiles.load(profile_spec) if profile_spec is not None else None
     axes = grid_axes(params, profile, [("wheel", wheels), ("duty", duties), ("mu", mus)])
     cases = sweep_cases(axes, profile, revs, max_steps)
@@ -142,6 +146,9 @@ def command(
         finally:
             if streamed is not None:
                 streamed.close()
-    csv_path, _md, svg_path = write(results, out_dir)
+    try:
+        csv_path, _md, svg_path = write(results, out_dir)
+    except OSError as exc:
+        raise UsageError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
     bad = sum(r.status != "ok" for r in results)
     click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)

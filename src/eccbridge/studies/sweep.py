@@ -40,6 +40,10 @@ from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 WHEELS = ("long", "trans")
 TAU = 2.0 * math.pi
 RPM = 60.0 / TAU
+MAX_RUN_S = 60.0
+"""Simulated seconds a case may take to turn its revolutions (a still wheel never does)."""
+MAX_REVS = 1000.0
+"""More revolutions than any case turns within :data:`MAX_RUN_S` (about 125 rpm)."""
 
 
 RUN_NAMES = ("duty", "wheel", "revs")
@@ -103,8 +107,8 @@ def grid(
     for d in duties_l:
         if not (math.isfinite(d) and 0.0 < abs(d) <= 1.0):
             raise UsageError(f"duty must be in [-1, 1] and not 0, got {d}")
-    if not (math.isfinite(revs) and revs > 0.0):
-        raise UsageError(f"revs must be > 0, got {revs}")
+    if not (math.isfinite(revs) and 0.0 < revs <= MAX_REVS):
+        raise UsageError(f"revs must be in (0, {MAX_REVS:g}], got {revs}")
     return [
         SweepCase(mu, d, w, revs, varied=(("wheel", w), ("duty", f"{d:g}"), ("mu", f"{mu:g}")))
         for w in wheels_l
@@ -125,12 +129,14 @@ def run_case(case: SweepCase) -> SweepResult:
     try:
         while True:
             phi = st.phi1_rad if case.wheel == "long" else st.phi2_rad
-            if abs(phi) >= target or st.t_s > 60.0:
+            if abs(phi) >= target or st.t_s > MAX_RUN_S:
                 break
             st = rig.advance(0.005, d1, d2)
     except ModelError as exc:
         status = str(exc)
         st = rig.state
+    if status == "ok" and st.t_s > MAX_RUN_S:
+        status = f"not {case.revs:g} revolutions within {MAX_RUN_S:g} s"
     phi = abs(st.phi1_rad if case.wheel == "long" else st.phi2_rad)
     return SweepResult(
         case,
@@ -280,8 +286,8 @@ def sweep_cases(
             f"--param {name}: not a parameter (planar model names such as mu or m1_kg, duty, "
             f"wheel, revs, or with --profile w0.<segment parameter>)"
         )
-    if not (math.isfinite(revs) and revs > 0.0):
-        raise UsageError(f"revs must be > 0, got {revs}")
+    if not (math.isfinite(revs) and 0.0 < revs <= MAX_REVS):
+        raise UsageError(f"revs must be in (0, {MAX_REVS:g}], got {revs}")
     cases = []
     for combo in itertools.product(*[vals for _, vals in params]):
         values = dict(zip(names, combo, strict=True))
@@ -296,8 +302,8 @@ def sweep_cases(
         if profile is None and not (0.0 < abs(duty) <= 1.0):
             raise UsageError(f"duty must be in [-1, 1] and not 0, got {duty:g}")
         run_revs = float(values.get("revs", revs))
-        if not (math.isfinite(run_revs) and run_revs > 0.0):
-            raise UsageError(f"revs must be > 0, got {run_revs:g}")
+        if not (math.isfinite(run_revs) and 0.0 < run_revs <= MAX_REVS):
+            raise UsageError(f"revs must be in (0, {MAX_REVS:g}], got {run_revs:g}")
         mu = model.pop("mu", PlanarParams().mu)
         PlanarParams(mu=mu).with_values(**model)  # every value checked before anything runs
         cases.append(
