@@ -266,12 +266,12 @@ def test_the_campaign_defects_end_in_one_line(
     assert fragment in lines[-1], (what, lines[-1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="found by the hostile-input test: a denormal duty divides by zero in the planar "
-    "model's friction gauge (sim_backend/model/planar.py gauge); the model's to fix",
-)
 def test_sweep_with_a_denormal_duty_ends_in_one_line(tmp_path: Path) -> None:
+    """Found by the hostile-input test: a denormal duty divides by zero in the planar model's
+    friction gauge (sim_backend/model/planar.py gauge; the model's to fix). The sweep retries
+    such a run once and records it as failed (issue 19: never dropped), so the command ends."""
     args = ["sweep", "--mu", "0.3", "--duty", "1e-300", "--wheel", "long", "--revs", "0.2",
             "--workers", "1", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip
     check_outcome(args, tmp_path, known=True)
+    row = (tmp_path / "s" / "sweep.csv").read_text().splitlines()[1]
+    assert row.endswith("failed: ZeroDivisionError: float division by zero"), row

@@ -67,7 +67,7 @@ def test_follow_a_short_path_from_toml(tmp_path: Path) -> None:
         (["goto", "--port", SIM, "--x", "0", "--y", "0", "--motion-table", "t.toml",
           "--model-param", "mu=0.3"], "has no effect with --motion-table"),
         (["goto", "--port", SIM, "--x", "0", "--y", "0", "--model-param", "nope=1"],
-         "planar parameter name"),
+         "unknown planar parameter"),
         (["follow", "/nonexistent.csv", "--port", SIM], "cannot read path"),
         (["follow", str(EXAMPLES / "square.csv"), "--port", SIM, "--lookahead", "0"],
          "lookahead must be > 0"),

@@ -97,7 +97,7 @@ def test_the_command_writes_its_outputs(tmp_path: Path) -> None:
         (["--mu", "0.3", "--family", "hop"], "Invalid value for '--family'"),
         (["--mu", "0.3", "--budget", "0"], "--budget must be >= 1"),
         (["--mu", "0.3", "--revs", "3"], "at least 3 more than the warm-up"),
-        (["--mu", "0.3", "--param", "nope=1"], "planar parameter name"),
+        (["--mu", "0.3", "--param", "nope=1"], "unknown planar parameter"),
     ],
 )
 def test_bad_searches_are_one_line_exit_2(args: list[str], needle: str, tmp_path: Path) -> None:

@@ -24,6 +24,7 @@ from eccbridge.cli.steeropts import (
     recorded,
     steering_options,
 )
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.control import require_pose_source
 from eccbridge.control.follow import CROSS_TRACK_SPACING_M, FollowResult, follow
 from eccbridge.control.path import load_path
@@ -62,7 +63,7 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--tolerance",
     "tolerance_m",
-    type=float,
+    type=FiniteFloat(),
     default=PLANAR_TOLERANCE_M,
     show_default=True,
     help="Stop within this many metres of the last waypoint.",
@@ -70,7 +71,7 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--timeout",
     "timeout_s",
-    type=float,
+    type=FiniteFloat(),
     default=300.0,
     show_default=True,
     help="Give up after this many seconds (exit code 7).",
@@ -78,7 +79,7 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--lookahead",
     "lookahead_m",
-    type=float,
+    type=FiniteFloat(),
     default=0.03,
     show_default=True,
     help="Steer for the point this many metres ahead along the path.",
@@ -86,7 +87,7 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--rate",
     "rate_hz",
-    type=float,
+    type=FiniteFloat(),
     default=50.0,
     show_default=True,
     help="Control loop rate in Hz (telemetry: max(100, rate)).",

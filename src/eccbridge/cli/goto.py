@@ -25,6 +25,7 @@ from eccbridge.cli.steeropts import (
     recorded,
     steering_options,
 )
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.control import (
     GotoResult,
     GotoSettings,
@@ -95,23 +96,23 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--target",
     "target_m",
-    type=float,
+    type=FiniteFloat(),
     default=None,
     help="Target displacement along the case's axis in metres (negative: towards -x).",
 )
-@click.option("--x", "x_m", type=float, default=None, help="Target x in metres (with --y).")
-@click.option("--y", "y_m", type=float, default=None, help="Target y in metres (with --x).")
+@click.option("--x", "x_m", type=FiniteFloat(), default=None, help="Target x in metres (with --y).")
+@click.option("--y", "y_m", type=FiniteFloat(), default=None, help="Target y in metres (with --x).")
 @click.option(
     "--heading",
     "heading_deg",
-    type=float,
+    type=FiniteFloat(),
     default=None,
     help="Target heading in degrees from +x (with --x/--y; default: any).",
 )
 @click.option(
     "--tolerance",
     "tolerance_m",
-    type=float,
+    type=FiniteFloat(),
     default=None,
     help=f"Stop within this many metres of the target (> 0; default "
     f"{LINE_TOLERANCE_M} along x, {PLANAR_TOLERANCE_M} in the plane).",
@@ -119,14 +120,14 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--timeout",
     "timeout_s",
-    type=float,
+    type=FiniteFloat(),
     default=None,
     help="Give up after this many seconds (exit code 7; default 60 along x, 120 in the plane).",
 )
 @click.option(
     "--rate",
     "rate_hz",
-    type=float,
+    type=FiniteFloat(),
     default=50.0,
     show_default=True,
     help="Control loop rate in Hz (telemetry: max(100, rate)).",
@@ -134,7 +135,7 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--max-drive",
     "drive_max",
-    type=float,
+    type=FiniteFloat(),
     default=1.0,
     show_default=True,
     help="Duty far from the target (--target).",
@@ -142,7 +143,7 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
 @click.option(
     "--min-drive",
     "drive_min",
-    type=float,
+    type=FiniteFloat(),
     default=0.9,
     show_default=True,
     help="Duty near the target (--target; the model's case stops below ~0.87).",

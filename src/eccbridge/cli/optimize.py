@@ -19,6 +19,7 @@ import click
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import warn
 from eccbridge.cli.studyopts import executor_options
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.errors import UsageError
 
 if TYPE_CHECKING:
@@ -43,7 +44,7 @@ def surface_mu(name: str) -> float:
 @click.command(cls=OneLineCommand, help="Search a family of wheel profiles for the fastest, "
                "cheapest or straightest gait on a surface (planar model, Optuna); writes "
                "best.toml, trials.csv, trials.md and pareto.svg.")  # fmt: skip
-@click.option("--mu", type=float, default=None, help="Friction coefficient of the surface.")
+@click.option("--mu", type=FiniteFloat(), default=None, help="Friction coefficient of the surface.")
 @click.option("--surface", default=None,
               help="A surface of Table 2 instead of --mu (laminated-chipboard-1, plastic, "
               "plywood, laminated-chipboard-2, glass).")  # fmt: skip
@@ -53,17 +54,17 @@ def surface_mu(name: str) -> float:
               help="pulse: duty pulses locked to the longitudinal wheel's angle; phase: its "
               "speed modulated with its angle; sideways, spin: both wheels.")  # fmt: skip
 @click.option("--budget", type=int, default=60, show_default=True, help="Number of trials.")
-@click.option("--revs", type=float, default=8.0, show_default=True,
+@click.option("--revs", type=FiniteFloat(), default=8.0, show_default=True,
               help="Revolutions per trial (both wheels: revs/2 seconds).")  # fmt: skip
 @click.option(
     "--warmup",
     "warmup_revs",
-    type=float,
+    type=FiniteFloat(),
     default=2.0,
     show_default=True,
     help="Spin-up revolutions at full duty before the gait (one-wheel families).",
 )
-@click.option("--min-speed", "min_speed", type=float, default=5.0, show_default=True,
+@click.option("--min-speed", "min_speed", type=FiniteFloat(), default=5.0, show_default=True,
               help="Efficiency and straightness count only gaits faster than this (mm/s, or "
               "deg/s for spin).")  # fmt: skip
 @click.option(

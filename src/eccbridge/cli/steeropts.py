@@ -19,6 +19,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.rerunopts import start_recording, stop_recording
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.control.loop import LoopStats, Tick
 from eccbridge.control.motion import MotionTable, load_motion_table
 from eccbridge.control.planar import PlanarSettings
@@ -35,9 +36,11 @@ PROGRESS_EVERY_S = 0.5
 def steering_options(func: F) -> F:
     """The options every steering command has: tolerances, timing, the motion table."""
     options = [
-        click.option("--heading-tolerance", "heading_tolerance_deg", type=float, default=5.0,
-                     show_default=True, help="Stop within this many degrees of the heading."),
-        click.option("--latency", "latency_s", type=float, default=0.02, show_default=True,
+        click.option("--heading-tolerance", "heading_tolerance_deg", type=FiniteFloat(),
+                     default=5.0, show_default=True,
+                     help="Stop within this many degrees of the heading."),
+        click.option("--latency", "latency_s", type=FiniteFloat(), default=0.02,
+                     show_default=True,
                      help="Seconds from a pose reading to the motor (sample age + command)."),
         click.option("--motion-table", "table_path", type=click.Path(dir_okay=False,
                      path_type=Path), default=None,

@@ -18,6 +18,7 @@ import click
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import warn
 from eccbridge.cli.studyopts import executor_options
+from eccbridge.cli.values import FiniteFloat
 from eccbridge.errors import UsageError
 
 if TYPE_CHECKING:
@@ -62,7 +63,9 @@ def grid_axes(
 @click.option("--duty", "duties", default=None, help="Short for --param duty=... (default 1,-1).")
 @click.option("--wheel", "wheels", default=None,
               help="Short for --param wheel=... (long, trans; default both).")  # fmt: skip
-@click.option("--revs", type=float, default=11.0, show_default=True, help="Revolutions per run.")
+@click.option(
+    "--revs", type=FiniteFloat(), default=11.0, show_default=True, help="Revolutions per run."
+)
 @executor_options
 @click.option("--max-steps", type=int, default=200_000, show_default=True,
               help="Step budget per run; a run beyond it is reported, not dropped.")  # fmt: skip
