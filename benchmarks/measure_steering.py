@@ -13,55 +13,27 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "conformance"))
+sys.path.insert(0, str(ROOT / "tests"))
 
 from backends import firmware_elf  # noqa: E402
+from harness_pose import HarnessRigs  # noqa: E402
 
-import eccbridge.rig.client as rig_client  # noqa: E402
 from eccbridge.control.follow import CrossTrack, follow  # noqa: E402
-from eccbridge.control.loop import Pose  # noqa: E402
 from eccbridge.control.path import Path as WaypointPath  # noqa: E402
 from eccbridge.control.planar import goto_pose, wrap  # noqa: E402
-from eccbridge.rig import Rig, Sample  # noqa: E402
 from eccbridge.studies.motion_table import build_motion_table  # noqa: E402
 from sim_backend.model.planar_params import PlanarParams  # noqa: E402
 
 SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
-LINKS: list[Any] = []
-_REAL_OPEN = rig_client.open_port
-
-
-def _recording_open(port: str, baud: int = rig_client.DEFAULT_BAUD) -> Any:
-    opened = _REAL_OPEN(port, baud)
-    LINKS.append(opened.link)
-    return opened
-
-
-rig_client.open_port = _recording_open  # type: ignore[assignment]
-
-
-def open_rig(url: str) -> tuple[Rig, Any, list[Pose]]:
-    """The rig, its pose source (the body's truth) and the poses it saw."""
-    rig = Rig.open(url)
-    body = LINKS[-1].device.body
-    seen: list[Pose] = []
-
-    def pose(sample: Sample | None) -> Pose | None:
-        if sample is None:
-            return None
-        g = body.truth()
-        p = Pose(sample.t_s, g.x_m, g.y_m, g.theta_rad, g.vx_m_s, g.contact == 0)
-        seen.append(p)
-        return p
-
-    return rig, pose, seen
 
 
 def main() -> None:
     elf = firmware_elf()
+    rigs = HarnessRigs(setattr)
+    open_rig = rigs.open
     print("| device | mu | goto: distance (mm) | heading (deg) | steps | time (s) "
           "| square: cross-track rms (mm) | max (mm) | end (mm) | time (s) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -20,12 +20,9 @@ from typing import Any
 
 import pytest
 
-import eccbridge.rig.client as rig_client
 from eccbridge.control.follow import CrossTrack, follow
-from eccbridge.control.loop import Pose
 from eccbridge.control.path import Path as WaypointPath
 from eccbridge.control.planar import goto_pose, wrap
-from eccbridge.rig import Rig, Sample
 from eccbridge.studies import optimize as opt
 from eccbridge.studies.executors import LocalExecutor
 from eccbridge.studies.motion_table import build_motion_table
@@ -33,44 +30,18 @@ from sim_backend.model.planar_params import PlanarParams
 
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))
 from backends import firmware_elf
+from harness_pose import HarnessRigs
 
 SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
 
 
 @pytest.fixture
 def firmware_rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[float], Any]]:
-    """Opens ``sim://?firmware=...&lockstep=1&mu=MU``; yields ``(rig, pose_source, truths)``."""
+    """Opens ``sim://?firmware=...&lockstep=1&mu=MU``: ``(rig, pose_source, poses seen)``."""
     elf = firmware_elf()
-    links: list[Any] = []
-    real_open = rig_client.open_port
-
-    def recording_open(port: str, baud: int = rig_client.DEFAULT_BAUD) -> Any:
-        opened = real_open(port, baud)
-        links.append(opened.link)  # type: ignore[attr-defined]
-        return opened
-
-    monkeypatch.setattr(rig_client, "open_port", recording_open)
-    opened: list[Rig] = []
-
-    def open_at(mu: float) -> tuple[Rig, Callable[[Sample | None], Pose | None], list[Pose]]:
-        rig = Rig.open(f"sim://?firmware={elf}&lockstep=1&mu={mu}")
-        opened.append(rig)
-        body = links[-1].device.body
-        seen: list[Pose] = []
-
-        def harness_pose(sample: Sample | None) -> Pose | None:
-            if sample is None:
-                return None
-            g = body.truth()
-            pose = Pose(sample.t_s, g.x_m, g.y_m, g.theta_rad, g.vx_m_s, g.contact == 0)
-            seen.append(pose)
-            return pose
-
-        return rig, harness_pose, seen
-
-    yield open_at
-    for rig in opened:
-        rig.close()
+    rigs = HarnessRigs(monkeypatch.setattr)
+    yield lambda mu: rigs.open(f"sim://?firmware={elf}&lockstep=1&mu={mu}")
+    rigs.close()
 
 
 def test_goto_a_pose_through_the_firmware(firmware_rig: Any) -> None:

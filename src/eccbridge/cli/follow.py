@@ -22,13 +22,13 @@ from eccbridge.cli.steeropts import (
     pose_text,
     progress_printer,
     recorded,
+    run_options,
     steering_options,
 )
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.control import require_pose_source
 from eccbridge.control.follow import CROSS_TRACK_SPACING_M, FollowResult, follow
 from eccbridge.control.path import load_path
-from eccbridge.errors import UsageError
 from eccbridge.recording import CsvWriter
 
 
@@ -84,23 +84,8 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
     show_default=True,
     help="Steer for the point this many metres ahead along the path.",
 )
-@click.option(
-    "--rate",
-    "rate_hz",
-    type=FiniteFloat(),
-    default=50.0,
-    show_default=True,
-    help="Control loop rate in Hz (telemetry: max(100, rate)).",
-)
 @steering_options
-@click.option(
-    "--csv",
-    "csv_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write every telemetry row to this CSV file.",
-)
-@click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@run_options
 @rerun_options
 @baud_option
 @connect_options
@@ -125,8 +110,6 @@ def command(
     reset_wait_s: float | None,
 ) -> None:
     """Read the path, open the rig, follow, stop, summarise."""
-    if not 0 < rate_hz <= 1000:
-        raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
     path = load_path(path_file)
     settings = planar_settings(
         tolerance_m=tolerance_m,

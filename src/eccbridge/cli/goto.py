@@ -23,6 +23,7 @@ from eccbridge.cli.steeropts import (
     pose_text,
     progress_printer,
     recorded,
+    run_options,
     steering_options,
 )
 from eccbridge.cli.values import FiniteFloat
@@ -125,14 +126,6 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
     help="Give up after this many seconds (exit code 7; default 60 along x, 120 in the plane).",
 )
 @click.option(
-    "--rate",
-    "rate_hz",
-    type=FiniteFloat(),
-    default=50.0,
-    show_default=True,
-    help="Control loop rate in Hz (telemetry: max(100, rate)).",
-)
-@click.option(
     "--max-drive",
     "drive_max",
     type=FiniteFloat(),
@@ -149,14 +142,7 @@ def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
     help="Duty near the target (--target; the model's case stops below ~0.87).",
 )
 @steering_options
-@click.option(
-    "--csv",
-    "csv_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write every telemetry row to this CSV file.",
-)
-@click.option("--no-progress", is_flag=True, help="No progress lines on standard error.")
+@run_options
 @rerun_options
 @baud_option
 @connect_options
@@ -188,8 +174,6 @@ def command(
     planar = x_m is not None or y_m is not None or heading_deg is not None
     if planar == (target_m is not None):
         raise UsageError("give either --target (along the axis) or --x and --y (in the plane)")
-    if not 0 < rate_hz <= 1000:
-        raise UsageError(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
     if planar:
         if x_m is None or y_m is None:
             raise UsageError("--x and --y go together (and --heading with them)")

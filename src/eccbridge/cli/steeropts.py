@@ -55,6 +55,27 @@ def steering_options(func: F) -> F:
     return func
 
 
+def _check_rate(_ctx: click.Context, _param: click.Parameter, rate_hz: float) -> float:
+    if not 0 < rate_hz <= 1000:
+        raise click.BadParameter(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
+    return rate_hz
+
+
+def run_options(func: F) -> F:
+    """``--rate``, ``--csv`` and ``--no-progress`` of the rig's control-loop commands."""
+    options = [
+        click.option("--rate", "rate_hz", type=FiniteFloat(), default=50.0, callback=_check_rate,
+                     show_default=True,
+                     help="Control loop rate in Hz (telemetry: max(100, rate))."),
+        click.option("--csv", "csv_path", type=click.Path(dir_okay=False, path_type=Path),
+                     default=None, help="Write every telemetry row to this CSV file."),
+        click.option("--no-progress", is_flag=True, help="No progress lines on standard error."),
+    ]  # fmt: skip
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
 def planar_settings(
     *,
     tolerance_m: float,

@@ -82,6 +82,9 @@ class Family:
 REVS_PER_S = 2.0
 """About how fast a wheel turns at full duty: both-wheel trials last ``revs / REVS_PER_S``
 seconds, since either wheel may stall and never count its revolutions."""
+MAX_TIME_FACTOR = 2.5
+"""A one-wheel trial that needs more than this times ``revs / REVS_PER_S`` (a wheel turning at
+less than 40 % of full speed) ends there, as a bad trial: such gaits hardly move the case."""
 
 
 def _seg(kind: str, drive: str, revs: float, **params: float) -> tuple[Segment, ...]:
@@ -148,7 +151,7 @@ FAMILIES: dict[str, Family] = {
             "axial",
             {
                 "sense": _SENSE,
-                "mean": Bound(3.0, 20.0),
+                "mean": Bound(6.0, 20.0),
                 "amplitude": Bound(0.0, 18.0),
                 "phase_deg": Bound(0.0, 360.0),
             },
@@ -256,7 +259,7 @@ def evaluate(trial: GaitTrial) -> GaitResult:
         profile = trial.profile()
         run = run_profile_on_model(
             trial.params, profile, warmup_revs=trial.window_revs, warmup_s=trial.warmup_s,
-            stall_s=None if trial.timed else 3.0,
+            stall_s=None if trial.timed else 3.0, max_s=MAX_TIME_FACTOR * trial.revs / REVS_PER_S,
         )  # fmt: skip
     except UsageError as exc:  # a corner of the family the device would refuse
         return GaitResult(trial, 0.0, math.inf, math.inf, 0.0, 0.0, f"invalid: {exc}")
