@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from eccbridge import protocol as p
 from eccbridge.control.follow import CrossTrack, follow
+from eccbridge.control.loop import STOPPED, Pose, Tick, WheelCommand
 from eccbridge.control.motion import (
     Motion,
     MotionTable,
@@ -22,7 +24,7 @@ from eccbridge.control.motion import (
 )
 from eccbridge.control.path import Path as WaypointPath
 from eccbridge.control.path import load_path
-from eccbridge.control.planar import Planner, goto_pose, wrap
+from eccbridge.control.planar import PlanarGotoController, Planner, goto_pose, wrap
 from eccbridge.errors import UsageError
 from eccbridge.rig import Rig, Sample
 from eccbridge.studies.motion_table import (
@@ -235,3 +237,23 @@ def test_follow_a_square_with_cross_track_rms_under_15_mm(
     assert math.hypot(x, y) <= 0.01  # back at the start: the square's end
     assert len(ct.errors or []) > 120  # the whole 0.8 m was sampled, every 5 mm of travel
     assert result.cross_track_rms_m == pytest.approx(ct.rms_m, rel=0.2)
+
+
+def _tick(i: int, t: float, pose: Pose) -> Tick:
+    tel = p.Telemetry(int(t * 1e6), i, 0, 0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    return Tick(i, t, Sample(t, i, tel), pose)
+
+
+def test_a_source_that_cannot_tell_stillness_is_judged_by_the_motion(
+    tables: dict[float, MotionTable],
+) -> None:
+    """A camera says nothing of the contact (``still`` None): the body counts as still when
+    its pose stops changing, and only then does the next step start."""
+    ctl = PlanarGotoController(0.1, 0.0, None, tables[0.31], 1920)
+    moving = [ctl(_tick(i, i * 0.02, Pose(i * 0.02, 0.001 * i, 0.0))) for i in range(40)]
+    assert all(c == STOPPED for c in moving)  # still creeping: wait
+    t0 = 40 * 0.02
+    rest = [ctl(_tick(40 + i, t0 + i * 0.02, Pose(t0, 0.039, 0.0))) for i in range(30)]
+    started = [c for c in rest if c is not None and c != STOPPED]
+    assert started and started[0] == WheelCommand.duty(tables[0.31]["forward"].duty0, 0.0)
+    assert rest.index(started[0]) * 0.02 >= ctl.s.settle_s - 0.02  # after the settle time

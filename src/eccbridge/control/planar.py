@@ -56,6 +56,9 @@ NO_POSE_MESSAGE = (
     "steering needs a position source: no pose arrives (no ground truth, no tracker); use a "
     "simulated rig (sim://...) or a pose source (--pose)"
 )
+STILL_M = 2e-4
+STILL_RAD = math.radians(0.1)
+"""Motion between two poses below which a source that cannot tell (a camera) counts as still."""
 GRID_STEPS = 720
 """Plan search grid over the first turn: 0.5 degree."""
 
@@ -219,7 +222,6 @@ class Step:
     goal_x: float = 0.0
     goal_y: float = 0.0
     axis: tuple[float, float] = (1.0, 0.0)
-    started_s: float = 0.0
     open_ended: bool = False
     """A follower's drive: it also stops when the carrot turns away."""
 
@@ -243,7 +245,7 @@ class Steering:
         self.step: Step | None = None
         self.steps_run = 0
         self._quiet_since: float | None = None
-        self.trace: list[tuple[float, str]] = []
+        self._last_pose: Pose | None = None
 
     # -- the tick
 
@@ -278,8 +280,19 @@ class Steering:
         return (t.enc0, t.enc1), (t.w0_rad_s, t.w1_rad_s)
 
     def _quiet(self, t_s: float, pose: Pose, speeds: tuple[float, float]) -> bool:
-        """Whether the body has been at rest with both wheels nearly still for the settle time."""
-        moving = pose.still is False or any(abs(w) > 1.0 for w in speeds)
+        """Whether the body has been at rest with both wheels nearly still for the settle time.
+
+        At rest: the pose source's own word (ground truth: the contact sticks), else no more
+        than :data:`STILL_M` (or :data:`STILL_RAD`) of motion since the last pose."""
+        last, self._last_pose = self._last_pose, pose
+        if pose.still is not None:
+            moving = not pose.still
+        else:
+            moving = last is None or (
+                math.hypot(pose.x_m - last.x_m, pose.y_m - last.y_m) > STILL_M
+                or abs(wrap(pose.theta_rad - last.theta_rad)) > STILL_RAD
+            )
+        moving = moving or any(abs(w) > 1.0 for w in speeds)
         if moving or self._quiet_since is None:
             self._quiet_since = t_s
         return t_s - self._quiet_since >= self.settle_time()
@@ -303,11 +316,8 @@ class Steering:
         """Start primitive ``name`` towards a heading (turns) or a point (drives)."""
         prim = self.table[name]
         axis = (math.cos(pose.theta_rad), math.sin(pose.theta_rad))
-        self.step = Step(
-            prim, counts[prim.wheel], heading, point[0], point[1], axis, self.t_s, open_ended
-        )
+        self.step = Step(prim, counts[prim.wheel], heading, point[0], point[1], axis, open_ended)
         self.steps_run += 1
-        self.trace.append((self.t_s, name))
         return WheelCommand.duty(prim.duty0, prim.duty1)
 
     def predicted_stop(
