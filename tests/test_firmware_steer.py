@@ -5,9 +5,10 @@ tracking issue has not landed: the pose comes from the harness's body, read when
 arrives, through a :data:`~eccbridge.control.loop.PoseSource`, so the controllers and the
 measurement use exactly the interface a camera or UDP source plugs into.
 
-The firmware runs about real time in simavr, so each case runs at one friction coefficient here
-(the goto at 0.31, the square at 0.35); the full matrix, both at both, is measured by
-``benchmarks/measure_steering.py`` and reported in docs/steering.md.
+The firmware runs at about real time in simavr (slower on a loaded machine), so the suite holds
+the goto at mu 0.31 and the gait's speed; the 0.2 m square (50 s of rig time) and both friction
+coefficients for both are measured by ``benchmarks/measure_steering.py`` and reported in
+docs/steering.md.
 """
 
 from __future__ import annotations
@@ -20,8 +21,6 @@ from typing import Any
 
 import pytest
 
-from eccbridge.control.follow import CrossTrack, follow
-from eccbridge.control.path import Path as WaypointPath
 from eccbridge.control.planar import goto_pose, wrap
 from eccbridge.studies import optimize as opt
 from eccbridge.studies.executors import LocalExecutor
@@ -31,8 +30,6 @@ from sim_backend.model.planar_params import PlanarParams
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))
 from backends import firmware_elf
 from harness_pose import HarnessRigs
-
-SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
 
 
 @pytest.fixture
@@ -58,17 +55,6 @@ def test_goto_a_pose_through_the_firmware(firmware_rig: Any) -> None:
     )
     assert math.hypot(final.x_m - 0.15, final.y_m - 0.10) <= 0.01
     assert abs(math.degrees(wrap(final.theta_rad - math.pi / 2))) <= 5.0
-
-
-def test_follow_the_square_through_the_firmware(firmware_rig: Any) -> None:
-    mu = 0.35
-    rig, pose, seen = firmware_rig(mu)
-    result = follow(rig, SQUARE, build_motion_table(PlanarParams(mu=mu)), pose_source=pose)
-    ct = CrossTrack(SQUARE)
-    for p in seen:
-        ct.add(p.x_m, p.y_m)
-    print(f"firmware, mu {mu}: cross-track rms {ct.rms_m * 1e3:.1f} mm, {result.time_s:.1f} s")
-    assert ct.rms_m < 0.015 and math.hypot(seen[-1].x_m, seen[-1].y_m) <= 0.01
 
 
 def test_the_best_gait_runs_through_the_firmware_at_the_predicted_speed(
