@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -24,4 +25,15 @@ def flaky(item: tuple[int, str]) -> int:
             raise RuntimeError("first attempt fails")
     if n == 5:
         raise ValueError("always fails")
+    return n
+
+
+def dies_once(item: tuple[int, str]) -> int:
+    """Item 2 kills its worker process on its first attempt (a crash, not an exception)."""
+    n, marker = item
+    path = Path(f"{marker}.{n}")
+    if n == 2 and not path.exists():
+        path.write_text("died")
+        os._exit(1)
+    time.sleep(0.05)
     return n

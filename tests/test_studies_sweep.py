@@ -168,3 +168,15 @@ def test_results_stream_in_as_they_finish() -> None:
     with LocalExecutor(2) as ex:
         order = [o.index for o in ex.run(studytasks.slow_double, items)]
     assert sorted(order) == [0, 1, 2, 3] and order[-1] == 0  # the slow one last, not first
+
+
+def test_a_dead_worker_process_loses_no_run(tmp_path: Path) -> None:
+    retried: list[tuple[int, str]] = []
+    items = [(n, str(tmp_path / "m")) for n in range(6)]
+    with LocalExecutor(2) as ex:
+        outs = {o.index: o for o in ex.run(studytasks.dies_once, items,
+                                            lambda i, e: retried.append((i, e)))}  # fmt: skip
+        again = [o.value for o in ex.run(studytasks.slow_double, [(1, 0.0), (2, 0.0)])]
+    assert sorted(outs) == list(range(6)) and all(o.ok and o.value == i for i, o in outs.items())
+    assert outs[2].attempts == 2 and (2, "the worker process died") in retried
+    assert sorted(v for v in again if v is not None) == [2, 4]  # the pool was replaced

@@ -120,6 +120,12 @@ class LocalExecutor(Executor):
             raise UsageError(f"workers must be >= 1, got {n}")
         self.workers = n
         self.description = "this process" if n == 1 else f"{n} local processes"
+        self._pool: cf.ProcessPoolExecutor | None = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def run(
         self, fn: Callable[[T], R], items: Sequence[T], on_retry: RetryHook | None = None
@@ -174,9 +180,12 @@ class LocalExecutor(Executor):
         broken: list[int],
         on_retry: RetryHook | None,
     ) -> Iterator[Outcome[T, R]]:
-        """One pool for the runs in ``queue`` (and their retries); the runs a dead worker took
-        with it go to ``broken``."""
-        pool = cf.ProcessPoolExecutor(max_workers=min(self.workers, len(queue)))
+        """The runs in ``queue`` (and their retries) on the executor's pool, kept from one call
+        to the next (a search's batches); the runs a dead worker took with it go to ``broken``,
+        and the pool, broken with them, is replaced at the next round."""
+        if self._pool is None:
+            self._pool = cf.ProcessPoolExecutor(max_workers=self.workers)
+        pool = self._pool
         pending: dict[cf.Future[R], int] = {}
 
         def submit(i: int) -> None:
@@ -205,7 +214,10 @@ class LocalExecutor(Executor):
                     else:
                         yield Outcome(i, items[i], None, _describe(exc), attempts[i])
         finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+            if broken or pending:  # a dead worker, or the caller stopped early: start afresh
+                for fut in pending:
+                    fut.cancel()
+                self.close()
 
 
 def batch_size(n_items: int, workers: int) -> int:
