@@ -165,7 +165,7 @@ def _cache_path(params: PlanarParams, s: TableSettings) -> Path:
     h = hashlib.sha256()
     h.update(json.dumps([TABLE_VERSION, params.as_dict(), repr(s)], sort_keys=True).encode())
     src = Path(model_pkg.__file__).parent
-    for f in sorted([*src.glob("*.py"), *src.glob("*.c")]):
+    for f in sorted([*src.rglob("*.py"), *src.rglob("*.c")]):
         h.update(f.read_bytes())
     return root / f"motion-table-{h.hexdigest()[:16]}.json"
 
