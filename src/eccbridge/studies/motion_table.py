@@ -33,6 +33,10 @@ from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
 STEP_S = 0.001
 """The device's control period: duties change at most this often."""
 TABLE_VERSION = 2
+ADVANCE_STEPS = 100_000
+"""Each advance's step budget, always given: the native engine of the model this was written
+against treats an advance without one, at the duties it already has, as a budget of 0 (a
+rig's first advance with both motors off fails at its first step; reported to the model)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +94,7 @@ def _coast(params: PlanarParams, snap: PlanarState, coast_s: float) -> tuple[Mot
     st = snap
     try:
         for _ in range(math.ceil(coast_s / COAST_STEP_S)):
-            st = rig.advance(COAST_STEP_S, 0.0, 0.0)
+            st = rig.advance(COAST_STEP_S, 0.0, 0.0, max_steps=ADVANCE_STEPS)
             if st.mode is PlanarMode.STICK and not _swinging(params, st):
                 break
     except ModelError:
@@ -121,7 +125,7 @@ def build_primitive(
                     f"motion table: primitive {name} (duty {d0:g}, {d1:g}) does not turn its "
                     f"wheel {settings.revolutions} times in {limit_s:g} s"
                 )
-            st = rig.advance(STEP_S, d0, d1)
+            st = rig.advance(STEP_S, d0, d1, max_steps=ADVANCE_STEPS)
     except ModelError as exc:
         raise UsageError(f"motion table: primitive {name} leaves the model: {exc}") from None
     coasts = [_coast(params, s, settings.coast_s) for s in snaps[:total]]

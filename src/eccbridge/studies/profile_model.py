@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from eccbridge import protocol as p
 from eccbridge.profiles import Profile, Segment, Table, compile_segment
-from eccbridge.studies.motion_table import body_motion
+from eccbridge.studies.motion_table import ADVANCE_STEPS, body_motion
 from sim_backend.model.errors import ModelError
 from sim_backend.model.planar import PlanarMode, PlanarRig, PlanarState
 from sim_backend.model.planar_params import PlanarParams
@@ -263,12 +263,12 @@ def run_profile_on_model(
                 torque = duties[w] * m0 - k * omegas[w]
                 energy += max(0.0, duties[w] * omega0 * torque) * DT_S
             prev = st
-            st = rig.advance(DT_S, duties[0], duties[1])
+            st = rig.advance(DT_S, duties[0], duties[1], max_steps=ADVANCE_STEPS)
             if window_start is not None:
                 path += math.hypot(st.x_m - prev.x_m, st.y_m - prev.y_m)
         end = st
         for _ in range(round(COAST_S / 0.01)):
-            st = rig.advance(0.01, 0.0, 0.0)
+            st = rig.advance(0.01, 0.0, 0.0, max_steps=ADVANCE_STEPS)
             if st.mode is PlanarMode.STICK and abs(st.omega1_rad_s) + abs(st.omega2_rad_s) < 0.5:
                 break
     except ModelError as exc:
