@@ -83,3 +83,32 @@ def test_a_timeout_is_one_line_exit_7() -> None:
     code, _, err = invoke("goto", "--port", SIM, "--x", "0.3", "--y", "0.2", "--timeout", "2",
                           "--no-progress")  # fmt: skip
     assert code == 7 and err.count("\n") == 1 and "not reached within 2 s" in err, err
+
+
+LIGHT = "sim://?lockstep=1&m_case_kg=0.3"
+"""A case so light that one wheel at full duty lifts a foot within about a second."""
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["goto", "--port", LIGHT, "--target", "0.05"],
+        ["goto", "--port", LIGHT, "--x", "0.05", "--y", "0", "--model-param", "m_case_kg=0.825"],
+        ["follow", str(EXAMPLES / "square.csv"), "--port", LIGHT, "--model-param",
+         "m_case_kg=0.825"],
+    ],
+    ids=["goto-target", "goto-xy", "follow"],
+)  # fmt: skip
+def test_a_stopped_model_ends_with_the_summary_an_ended_line_and_exit_6(
+    args: list[str], tmp_path: Path
+) -> None:
+    """Issue 15.1 for the controllers: the summary says how the run ended, the exit is not 0."""
+    out_csv = tmp_path / "ended.csv"
+    code, out, err = invoke(*args, "--timeout", "20", "--no-progress", "--csv", str(out_csv))
+    assert code == 6, (out, err)
+    ended = [line for line in out.splitlines() if line.startswith("ended: ")]
+    assert len(ended) == 1 and "the simulated model stopped at device time" in ended[0]
+    assert "reached: (" in out or "reached: +" in out  # the summary came first
+    rows = len(out_csv.read_text().splitlines()) - 1
+    assert rows > 0 and f"({rows} rows)" in out
+    assert err.splitlines()[-1].startswith("eccbridge: error: ") and "model stopped" in err

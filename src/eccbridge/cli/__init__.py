@@ -26,6 +26,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("sweep", "Run a grid of planar-model runs over any parameter; table and picture."),
     "optimize": ("optimize", "Search wheel profiles for the best gait on a surface (Optuna)."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
+    "track": ("track", "Track the rig's markers in a video; calibrate; print markers; film a sim."),
 }
 
 

@@ -13,26 +13,26 @@ from pathlib import Path
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.goto import PLANAR_TOLERANCE_M, loop_lines
+from eccbridge.cli.goto import PLANAR_TOLERANCE_M
 from eccbridge.cli.rerunopts import rerun_options
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.cli.steeropts import (
+    Session,
+    finish,
     motion_table,
     planar_settings,
-    pose_text,
+    pose_at,
     progress_printer,
-    recorded,
     run_options,
+    session,
     steering_options,
 )
 from eccbridge.cli.values import FiniteFloat
-from eccbridge.control import require_pose_source
 from eccbridge.control.follow import CROSS_TRACK_SPACING_M, FollowResult, follow
 from eccbridge.control.path import load_path
-from eccbridge.recording import CsvWriter
 
 
-def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
+def summary_lines(result: FollowResult, run: Session) -> list[str]:
     """The summary, one fact per line."""
     r = result
     end_x, end_y = r.path.points[-1]
@@ -43,20 +43,20 @@ def summary_lines(result: FollowResult, csv: list[CsvWriter]) -> list[str]:
         f"path: {r.path.name}, {len(r.path.points)} waypoints, {r.path.length_m:.3f} m",
         f"end: ({end_x:+.4f} m, {end_y:+.4f} m{head})",
         f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, {math.degrees(r.end.theta_rad):+.1f} "
-        f"deg), error {r.end_distance_m * 1e3:.1f} mm, heading "
+        f"deg, {run.pose.label}), error {r.end_distance_m * 1e3:.1f} mm, heading "
         f"{math.degrees(r.end_heading_error_rad):+.1f} deg",
         f"cross-track: rms {r.cross_track_rms_m * 1e3:.1f} mm, max {r.cross_track_max_m * 1e3:.1f}"
         f" mm (every {CROSS_TRACK_SPACING_M * 1e3:g} mm of travel)",
         f"time: {r.time_s:.2f} s, {r.steps} step(s)",
     ]
-    return out + loop_lines(r.loop, csv)
+    return out + run.summary_tail(r.loop, r.ended)
 
 
 @click.command(
     cls=OneLineCommand,
     help="Drive the body along the waypoints of PATH (CSV with x_m,y_m[,heading_deg] columns, or "
     "TOML [[waypoint]] tables; a heading only on the last) and stop at its end. Needs a position "
-    f"source (the simulated rig's ground truth). PORT: {PORT_HELP}",
+    f"source (--pose: the simulated rig's ground truth, a camera, UDP). PORT: {PORT_HELP}",
 )
 @click.argument("path_file", metavar="PATH", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--port", required=True, help="The rig: device path or URL.")
@@ -103,6 +103,9 @@ def command(
     model_params: tuple[str, ...],
     csv_path: Path | None,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     save_path: Path | None,
     viewer: bool,
     baud: int,
@@ -121,15 +124,14 @@ def command(
     table = motion_table(port, table_path, model_params)
     what = f"follow {path_file.name}"
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-        require_pose_source(rig)
         meta = {"command": "follow", "profile": f"{what} ({path.length_m:.3f} m)",
                 "parameters": f"tolerance {tolerance_m} m, lookahead {lookahead_m} m, "
                 f"timeout {timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
-        with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+        pose_args = (pose_text, calib_path, pose_lost_s)
+        with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
             result = follow(
                 rig, path, table, settings, rate_hz=rate_hz,
-                telemetry_hz=max(100, int(rate_hz)),
-                on_tick=progress_printer(what, no_progress, pose_text),
+                telemetry_hz=max(100, int(rate_hz)), pose_source=run.pose.source,
+                keep_ended=True, on_tick=progress_printer(what, no_progress, pose_at),
             )  # fmt: skip
-    for line in summary_lines(result, csv):
-        click.echo(line)
+    finish(summary_lines(result, run), result.ended)

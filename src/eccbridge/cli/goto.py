@@ -18,46 +18,41 @@ from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.cli.steeropts import (
+    Session,
+    finish,
     motion_table,
     planar_settings,
-    pose_text,
+    pose_at,
     progress_printer,
-    recorded,
     run_options,
+    session,
     steering_options,
 )
 from eccbridge.cli.values import FiniteFloat
-from eccbridge.control import (
-    GotoResult,
-    GotoSettings,
-    LoopStats,
-    Tick,
-    goto,
-    require_pose_source,
-)
+from eccbridge.control import GotoResult, GotoSettings, Tick, goto
 from eccbridge.control.goto import GotoController
 from eccbridge.control.planar import PoseResult, check_target, goto_pose
 from eccbridge.errors import UsageError
-from eccbridge.recording import CsvWriter
 
 LINE_TOLERANCE_M = 0.005
 PLANAR_TOLERANCE_M = 0.01
 
 
-def summary_lines(result: GotoResult, csv: list[CsvWriter]) -> list[str]:
+def summary_lines(result: GotoResult, run: Session) -> list[str]:
     """The summary of a goto along x, one fact per line."""
     out = [
         f"target: {result.target_m:+.4f} m",
-        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, ground truth)",
+        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, "
+        f"{run.pose.label})",
         f"error: {result.error_m * 1e3:+.1f} mm",
         f"time: {result.time_s:.2f} s, {result.approaches} approach(es)"
         + (", sense of rotation flipped after the first motion" if result.sign_flipped else ""),
         f"revolutions: w0 {result.revolutions:+.2f}",
     ]
-    return out + loop_lines(result.loop, csv)
+    return out + run.summary_tail(result.loop, result.ended)
 
 
-def pose_summary_lines(result: PoseResult, csv: list[CsvWriter]) -> list[str]:
+def pose_summary_lines(result: PoseResult, run: Session) -> list[str]:
     """The summary of a goto in the plane, one fact per line."""
     r = result
     head = (
@@ -68,30 +63,19 @@ def pose_summary_lines(result: PoseResult, csv: list[CsvWriter]) -> list[str]:
         f"start: ({r.start.x_m:+.4f} m, {r.start.y_m:+.4f} m, "
         f"{math.degrees(r.start.theta_rad):+.1f} deg)",
         f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, "
-        f"{math.degrees(r.end.theta_rad):+.1f} deg)",
+        f"{math.degrees(r.end.theta_rad):+.1f} deg, {run.pose.label})",
         f"error: {r.distance_m * 1e3:.1f} mm, heading {math.degrees(r.heading_error_rad):+.1f} deg",
         f"time: {r.time_s:.2f} s, {r.steps} step(s)",
     ]
-    return out + loop_lines(r.loop, csv)
-
-
-def loop_lines(loop: LoopStats, csv: list[CsvWriter]) -> list[str]:
-    """The control loop's and the CSV's lines of a summary."""
-    out = [
-        f"ticks: {loop.ticks} at {1.0 / loop.period_s:g} Hz, {loop.missed} missed, "
-        f"{loop.commands_sent} commands sent",
-        f"jitter: mean {loop.jitter_mean_s * 1e3:.2f} ms, rms {loop.jitter_rms_s * 1e3:.2f} ms, "
-        f"max {loop.jitter_max_s * 1e3:.2f} ms",
-    ]
-    out += [f"csv: {c.path} ({c.rows} rows)" for c in csv]
-    return out
+    return out + run.summary_tail(r.loop, r.ended)
 
 
 @click.command(
     cls=OneLineCommand,
     help="Drive the body to a target and stop there: --target M along its axis (from where it "
     "is), or --x X --y Y [--heading DEG] in the plane (the pose source's frame). Needs a "
-    f"position source (the simulated rig's ground truth). PORT: {PORT_HELP}",
+    "position source (--pose: the simulated rig's ground truth, a camera, UDP). "
+    f"PORT: {PORT_HELP}",
 )
 @click.option("--port", required=True, help="The rig: device path or URL.")
 @click.option(
@@ -164,6 +148,9 @@ def command(
     model_params: tuple[str, ...],
     csv_path: Path | None,
     no_progress: bool,
+    pose_text: str,
+    calib_path: Path | None,
+    pose_lost_s: float,
     save_path: Path | None,
     viewer: bool,
     baud: int,
@@ -171,6 +158,7 @@ def command(
     reset_wait_s: float | None,
 ) -> None:
     """Check the inputs, open the rig, run goto, stop, summarise."""
+    pose_args = (pose_text, calib_path, pose_lost_s)
     planar = x_m is not None or y_m is not None or heading_deg is not None
     if planar == (target_m is not None):
         raise UsageError("give either --target (along the axis) or --x and --y (in the plane)")
@@ -188,23 +176,20 @@ def command(
         table = motion_table(port, table_path, model_params)
         what = f"goto ({x_m:+.4f}, {y_m:+.4f})"
         with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-            require_pose_source(rig)
             meta = {"command": "goto", "profile": what + ("" if heading_deg is None else
                     f" heading {heading_deg:g} deg"), "parameters": f"tolerance "
                     f"{settings.tolerance_m} m, {heading_tolerance_deg} deg, timeout "
                     f"{settings.timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
-            with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+            with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
                 result = goto_pose(
                     rig, x_m, y_m, heading, table, settings,
                     rate_hz=rate_hz, telemetry_hz=max(100, int(rate_hz)),
-                    on_tick=progress_printer(what, no_progress, pose_text),
+                    pose_source=run.pose.source, keep_ended=True,
+                    on_tick=progress_printer(what, no_progress, pose_at),
                 )  # fmt: skip
-        for line in pose_summary_lines(result, csv):
-            click.echo(line)
+        finish(pose_summary_lines(result, run), result.ended)
         return
     assert target_m is not None
-    if not abs(target_m) < float("inf"):
-        raise UsageError(f"--target must be a finite number, got {target_m}")
     tol = LINE_TOLERANCE_M if tolerance_m is None else tolerance_m
     line_settings = GotoSettings(
         tolerance_m=tol, timeout_s=60.0 if timeout_s is None else timeout_s,
@@ -212,7 +197,6 @@ def command(
     )  # fmt: skip
     GotoController(target_m, line_settings)  # validates before the port is opened
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-        require_pose_source(rig)
         start: list[float] = []
 
         def where(tick: Tick) -> str:
@@ -224,11 +208,11 @@ def command(
         meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
                 "parameters": f"tolerance {tol} m, timeout {line_settings.timeout_s} s, "
                 f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
-        with recorded(rig, csv_path, save_path, viewer, meta) as csv:
+        with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
             result1 = goto(
                 rig, target_m, line_settings, rate_hz=rate_hz,
-                telemetry_hz=max(100, int(rate_hz)),
+                telemetry_hz=max(100, int(rate_hz)), pose_source=run.pose.source,
+                keep_ended=True,
                 on_tick=progress_printer(f"goto {target_m:+.4f} m", no_progress, where),
             )  # fmt: skip
-    for line in summary_lines(result1, csv):
-        click.echo(line)
+    finish(summary_lines(result1, run), result1.ended)

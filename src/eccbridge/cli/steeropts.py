@@ -1,9 +1,12 @@
-"""Options and helpers shared by the steering commands (``goto --x/--y``, ``follow``).
+"""Options and helpers shared by the control-loop commands (``goto``, ``follow``).
 
 The motion table the controllers plan with (:mod:`eccbridge.control.motion`) is either a TOML
 file (``--motion-table``) or built from the planar model for the port's parameters (a
 ``sim://`` URL's ``mu=...``, then ``--model-param NAME=VALUE``), cached per parameter set. The
-CSV and the Rerun recording are attached around the run as ``run`` and the 1-D ``goto`` do.
+Rerun recording, the pose source and the CSV are attached around the run (:func:`session`); a
+run the device ends on its own (the simulated model stopped, its host watchdog) prints its
+summary with an ``ended:`` line and then fails with that error's exit code (:func:`finish`), as
+``run`` does.
 """
 
 from __future__ import annotations
@@ -12,20 +15,24 @@ import contextlib
 import math
 import sys
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 import click
 
 from eccbridge import protocol as p
+from eccbridge.cli.poseopts import OpenedPose, open_pose, pose_options
 from eccbridge.cli.rerunopts import start_recording, stop_recording
 from eccbridge.cli.values import FiniteFloat
+from eccbridge.control.goto import require_pose_source
 from eccbridge.control.loop import LoopStats, Tick
 from eccbridge.control.motion import MotionTable, load_motion_table
 from eccbridge.control.planar import PlanarSettings
-from eccbridge.errors import UsageError
+from eccbridge.errors import EccbridgeError, UsageError
 from eccbridge.recording import CsvWriter
 from eccbridge.rig import Rig
+from eccbridge.vision.sources import parse_pose
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -56,13 +63,15 @@ def steering_options(func: F) -> F:
 
 
 def _check_rate(_ctx: click.Context, _param: click.Parameter, rate_hz: float) -> float:
-    if not 0 < rate_hz <= 1000:
-        raise click.BadParameter(f"--rate must be in (0, 1000] Hz, got {rate_hz:g}")
+    if not 1 <= rate_hz <= 1000:  # slower, a tick would outlast the timeout and the settling
+        raise click.BadParameter(f"--rate must be in [1, 1000] Hz, got {rate_hz:g}")
     return rate_hz
 
 
 def run_options(func: F) -> F:
-    """``--rate``, ``--csv`` and ``--no-progress`` of the rig's control-loop commands."""
+    """``--rate``, ``--csv``, ``--no-progress`` and the pose source's options (``--pose``,
+    ``--calib``, ``--pose-lost``) of the rig's control-loop commands."""
+    func = pose_options(func)
     options = [
         click.option("--rate", "rate_hz", type=FiniteFloat(), default=50.0, callback=_check_rate,
                      show_default=True,
@@ -129,34 +138,72 @@ def progress_printer(
     return progress
 
 
-def pose_text(tick: Tick) -> str:
+def pose_at(tick: Tick) -> str:
     """The pose of a tick for progress lines."""
     pose = tick.pose
     assert pose is not None
     return f"at ({pose.x_m:+.4f} m, {pose.y_m:+.4f} m, {math.degrees(pose.theta_rad):+.1f} deg)"
 
 
+@dataclass
+class Session:
+    """What a steering command's run has open: its CSV (``[csv]`` or ``[]``) and pose source."""
+
+    csv: list[CsvWriter]
+    pose: OpenedPose
+
+    def summary_tail(self, loop: LoopStats, ended: EccbridgeError | None) -> list[str]:
+        """The lines every summary ends with: the loop, the CSV, the pose source, and what the
+        device ended the run with (``ended:``, as ``run`` says it)."""
+        out = [
+            f"ticks: {loop.ticks} at {1.0 / loop.period_s:g} Hz, {loop.missed} missed, "
+            f"{loop.commands_sent} commands sent",
+            f"jitter: mean {loop.jitter_mean_s * 1e3:.2f} ms, rms "
+            f"{loop.jitter_rms_s * 1e3:.2f} ms, max {loop.jitter_max_s * 1e3:.2f} ms",
+        ]
+        out += [f"csv: {c.path} ({c.rows} rows)" for c in self.csv]
+        out += self.pose.summary_lines()
+        if ended is not None:
+            out.append(f"ended: {ended}")
+        return out
+
+
 @contextlib.contextmanager
-def recorded(
+def session(
     rig: Rig,
     csv_path: Path | None,
     save_path: Path | None,
     viewer: bool,
     meta: dict[str, str],
-) -> Iterator[list[CsvWriter]]:
-    """The CSV and the Rerun recording attached for the run; yields ``[csv]`` (or ``[]``)."""
+    pose_args: tuple[str, Path | None, float],
+) -> Iterator[Session]:
+    """The Rerun recording, the pose source (``--pose``, ``--calib``, ``--pose-lost``) and the
+    CSV (with the pose source's columns) attached for the run, detached and closed after it."""
     assert rig.info is not None
+    pose_text, calib_path, pose_lost_s = pose_args
+    if parse_pose(pose_text).kind == "truth":
+        require_pose_source(rig)  # before anything is written
     csv: CsvWriter | None = None
-    if csv_path is not None:
-        csv = CsvWriter(csv_path, truth=rig.info.has(p.Capability.GROUND_TRUTH))
-        rig.add_listener(csv)
     recording = None
     try:
         recording = start_recording(rig, save_path, viewer, meta)
-        yield [] if csv is None else [csv]
+        with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=recording) as pose:
+            if csv_path is not None:
+                truth = rig.info.has(p.Capability.GROUND_TRUTH)
+                csv = CsvWriter(csv_path, truth=truth, **pose.csv_columns())
+                rig.add_listener(csv)
+            yield Session([] if csv is None else [csv], pose)
     finally:
         if csv is not None:
             rig.remove_listener(csv)
         stop_recording(rig, recording)  # removed at once after the CSV: the same samples
         if csv is not None:
             csv.close()
+
+
+def finish(lines: list[str], ended: EccbridgeError | None) -> None:
+    """Print the summary, then fail with what the device ended the run with (if it did)."""
+    for line in lines:
+        click.echo(line)
+    if ended is not None:
+        raise ended

@@ -27,6 +27,7 @@ from eccbridge.control.planar import (
     counts_per_rev,
     run_steering,
 )
+from eccbridge.errors import EccbridgeError
 from eccbridge.rig import Rig
 
 CROSS_TRACK_SPACING_M = 0.005
@@ -157,6 +158,8 @@ class FollowResult:
     steps: int
     time_s: float
     loop: LoopStats
+    ended: EccbridgeError | None = None
+    """What the device ended the run with (only with ``keep_ended``; None: it ran to its end)."""
 
 
 def follow(
@@ -169,10 +172,10 @@ def follow(
     """Drive the body of ``rig`` along ``path`` (pose source's frame) and stop at its end;
     ``loop_options`` go to :func:`~eccbridge.control.planar.run_steering`."""
     ctl = PathFollowController(path, table, counts_per_rev(rig), settings)
-    stats = run_steering(rig, ctl, **loop_options)
+    stats, ended = run_steering(rig, ctl, **loop_options)
     assert ctl.pose is not None and ctl.start_pose is not None
     dist, head = ctl.final.errors(ctl.pose)
     return FollowResult(
         path, ctl.start_pose, ctl.pose, ctl.cross_track.rms_m, ctl.cross_track.max_m, dist, head,
-        ctl.steps_run + ctl.end_steps, stats.duration_s, stats,
+        ctl.steps_run + ctl.end_steps, stats.duration_s, stats, ended,
     )  # fmt: skip

@@ -47,8 +47,8 @@ from eccbridge.control.loop import (
     WheelCommand,
     truth_pose,
 )
-from eccbridge.errors import UsageError
-from eccbridge.rig import Rig, Sample
+from eccbridge.errors import EccbridgeError, UsageError
+from eccbridge.rig import HostTimeoutError, ModelStoppedError, Rig, Sample
 
 MODEL_PLUS_X_DUTY_SIGN = -1.0
 """The sign of duty that moves the case towards +x in the paper's model (and the simulated rig)."""
@@ -60,6 +60,11 @@ NO_POSE_MESSAGE = (
 
 REVERSE_SLACK_M = 0.05
 """Wrong-way travel allowed after the sense was flipped (the wheel brakes and reverses)."""
+
+DEVICE_ENDED: tuple[type[EccbridgeError], ...] = (HostTimeoutError, ModelStoppedError)
+"""The errors with which the device ends a controller's run on its own (its host watchdog, the
+simulated model stopped): with ``keep_ended`` the controllers return their result so far with
+``ended`` set, so that a command can print its summary before it fails, as ``run`` does."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +117,8 @@ class GotoResult:
     approaches: int
     sign_flipped: bool
     loop: LoopStats
+    ended: EccbridgeError | None = None
+    """What the device ended the run with (only with ``keep_ended``; None: it ran to its end)."""
 
     @property
     def error_m(self) -> float:
@@ -272,6 +279,17 @@ def require_pose_source(rig: Rig) -> None:
         raise UsageError(NO_POSE_MESSAGE)
 
 
+def run_until_ended(loop: ControlLoop, keep_ended: bool) -> tuple[LoopStats, EccbridgeError | None]:
+    """Run ``loop``; a run the device ends (:data:`DEVICE_ENDED`) raises, or with ``keep_ended``
+    returns its statistics so far and the error (the wheels are stopped either way)."""
+    try:
+        return loop.run(), None
+    except DEVICE_ENDED as exc:
+        if not keep_ended:
+            raise
+        return loop.stats, exc
+
+
 def goto(
     rig: Rig,
     target_m: float,
@@ -281,12 +299,14 @@ def goto(
     telemetry_hz: int = 100,
     pose_source: PoseSource = truth_pose,
     on_tick: Callable[[Tick, LoopStats], None] | None = None,
+    keep_ended: bool = False,
 ) -> GotoResult:
     """Drive the body of ``rig`` to ``target_m`` from where it is now; the wheels end stopped.
 
     Asks for telemetry (with ground truth) at ``telemetry_hz`` and runs a :class:`GotoController`
     in a :class:`~eccbridge.control.loop.ControlLoop` at ``rate_hz``. Raises :class:`UsageError`
-    without a position source and :class:`GotoError` when the target is not reached in time.
+    without a position source and :class:`GotoError` when the target is not reached in time; a
+    run the device ends raises its error, or with ``keep_ended`` returns with ``ended`` set.
     """
     if pose_source is truth_pose:
         require_pose_source(rig)
@@ -310,7 +330,7 @@ def goto(
             until=lambda: controller.done,
             on_tick=on_tick,
         )
-        stats = loop.run()
+        stats, ended = run_until_ended(loop, keep_ended)
     finally:
         rig.remove_listener(keep)
     revs = 0.0
@@ -325,4 +345,5 @@ def goto(
         approaches=controller.approaches,
         sign_flipped=controller.flips > 0,
         loop=stats,
+        ended=ended,
     )

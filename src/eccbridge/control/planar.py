@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from eccbridge.control.errors import GotoError
-from eccbridge.control.goto import require_pose_source
+from eccbridge.control.goto import require_pose_source, run_until_ended
 from eccbridge.control.loop import (
     STOPPED,
     ControlLoop,
@@ -49,7 +49,7 @@ from eccbridge.control.loop import (
     truth_pose,
 )
 from eccbridge.control.motion import TAU, MotionTable, PrimitiveModel, apply_motion
-from eccbridge.errors import UsageError
+from eccbridge.errors import EccbridgeError, UsageError
 from eccbridge.rig import Rig
 
 NO_POSE_MESSAGE = (
@@ -476,6 +476,8 @@ class PoseResult:
     steps: int
     time_s: float
     loop: LoopStats
+    ended: EccbridgeError | None = None
+    """What the device ended the run with (only with ``keep_ended``; None: it ran to its end)."""
 
 
 def run_steering(
@@ -486,8 +488,11 @@ def run_steering(
     telemetry_hz: int = 100,
     pose_source: PoseSource = truth_pose,
     on_tick: Callable[[Tick, LoopStats], None] | None = None,
-) -> LoopStats:
-    """Run a planar controller in a :class:`ControlLoop` until it is done; wheels end stopped."""
+    keep_ended: bool = False,
+) -> tuple[LoopStats, EccbridgeError | None]:
+    """Run a planar controller in a :class:`ControlLoop` until it is done; wheels end stopped.
+    A run the device ends raises, or with ``keep_ended`` returns its error (the controller
+    must have seen a pose: without one there is nothing to summarise, and it raises anyway)."""
     if pose_source is truth_pose:
         require_pose_source(rig)
     rig.set_telemetry(telemetry_hz, ground_truth=True)
@@ -499,7 +504,10 @@ def run_steering(
         until=lambda: controller.done,
         on_tick=on_tick,
     )
-    return loop.run()
+    stats, ended = run_until_ended(loop, keep_ended)
+    if ended is not None and controller.pose is None:
+        raise ended
+    return stats, ended
 
 
 def counts_per_rev(rig: Rig) -> int:
@@ -522,10 +530,10 @@ def goto_pose(
     frame; raises :class:`GotoError` after the timeout. ``loop_options`` go to
     :func:`run_steering` (rate, telemetry, pose source, progress callback)."""
     ctl = PlanarGotoController(x_m, y_m, heading_rad, table, counts_per_rev(rig), settings)
-    stats = run_steering(rig, ctl, **loop_options)
+    stats, ended = run_steering(rig, ctl, **loop_options)
     assert ctl.pose is not None and ctl.start_pose is not None
     dist, head = ctl.errors()
     return PoseResult(
         x_m, y_m, heading_rad, ctl.start_pose, ctl.pose, dist, head, ctl.steps_run,
-        stats.duration_s, stats,
+        stats.duration_s, stats, ended,
     )  # fmt: skip
