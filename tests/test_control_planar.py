@@ -123,6 +123,26 @@ def test_a_table_that_turns_the_wrong_way_is_refused(tables: dict[float, MotionT
         MotionTable(fixed)
 
 
+def test_a_table_with_no_safe_cut_is_refused(tables: dict[float, MotionTable]) -> None:
+    """A controller could never cut such a primitive: the wheel would run until the timeout."""
+    left = tables[0.31]["left"]
+    with pytest.raises(UsageError, match="primitive left has no wheel angle where a cut is safe"):
+        PrimitiveModel("left", left.duty0, left.duty1, left.per_rev, left.coast, left.steps,
+                       (True,) * len(left.unsafe), left.bins_per_rev)  # fmt: skip
+
+
+def test_the_cache_key_covers_the_builder(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """A table a broken builder cached must not outlive the fix to the builder."""
+    from eccbridge.studies import motion_table as mt
+
+    monkeypatch.setenv("ECCBRIDGE_CACHE_DIR", str(tmp_path))
+    key = mt._cache_path(PlanarParams(mu=0.31), TableSettings())
+    builder = tmp_path / "motion_table.py"
+    builder.write_text(Path(mt.__file__).read_text() + "\n# changed\n")
+    monkeypatch.setattr(mt, "__file__", str(builder))
+    assert mt._cache_path(PlanarParams(mu=0.31), TableSettings()) != key
+
+
 def test_sim_url_parameters_go_to_the_prediction() -> None:
     p = params_for_port("sim://?lockstep=1&mu=0.35&m1_kg=0.6", ["hc_m=0.02"])
     assert (p.mu, p.m1_kg, p.hc_m) == (0.35, 0.6, 0.02)

@@ -103,6 +103,11 @@ class PrimitiveModel:
             raise UsageError(
                 f"motion table: primitive {self.name}: one step and one unsafe flag per coast bin"
             )
+        if all(self.unsafe[-n:]):  # a controller could never cut it: it would run on for ever
+            raise UsageError(
+                f"motion table: primitive {self.name} has no wheel angle where a cut is safe "
+                "(every coast left the model: rebuild the table)"
+            )
 
     @property
     def wheel(self) -> int:

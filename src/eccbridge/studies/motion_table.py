@@ -169,8 +169,8 @@ def _cache_path(params: PlanarParams, s: TableSettings) -> Path:
     h = hashlib.sha256()
     h.update(json.dumps([TABLE_VERSION, params.as_dict(), repr(s)], sort_keys=True).encode())
     src = Path(model_pkg.__file__).parent
-    for f in sorted([*src.rglob("*.py"), *src.rglob("*.c")]):
-        h.update(f.read_bytes())
+    for f in [Path(__file__), *sorted([*src.rglob("*.py"), *src.rglob("*.c")])]:
+        h.update(f.read_bytes())  # this builder too: a table a broken build cached is not kept
     return root / f"motion-table-{h.hexdigest()[:16]}.json"
 
 
