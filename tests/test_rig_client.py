@@ -194,7 +194,7 @@ class FakeDevice:
                 if frame.type == p.MsgType.HELLO and self.answer:
                     reply = p.HelloReply(
                         frame.seq, self.version, self.schema, 9, 9, 9, 3, 2, 24, 1920,
-                        1000, 100, 500, 115200, 0,
+                        1000, 100, 500, 115200, 0, 0,
                     )  # fmt: skip
                     self._out += p.encode(reply, 1)
                 elif frame.type != p.MsgType.HELLO:
@@ -217,7 +217,7 @@ def test_protocol_mismatch_names_both_versions() -> None:
     with pytest.raises(ProtocolMismatchError) as info:
         Rig.connect(lambda: FakeDevice(7, 0x12345678), "fake")
     text = str(info.value)
-    assert "version 1" in text and "version 7" in text
+    assert f"version {p.PROTOCOL_VERSION}" in text and "version 7" in text
     assert f"0x{p.SCHEMA_HASH:08X}" in text and "0x12345678" in text
 
 

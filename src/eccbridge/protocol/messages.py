@@ -1,4 +1,4 @@
-"""Message types of the wire protocol v1: one typed class per message of ``docs/protocol.md`` §4.
+"""Message types of the wire protocol v2: one typed class per message of ``docs/protocol.md`` §4.
 
 Each message is a :class:`typing.NamedTuple` whose fields carry their wire type in an
 ``Annotated`` tag (``U8``, ``F32``, ...). That one declaration is the single source of the payload
@@ -37,9 +37,61 @@ F32 = Annotated[float, "f32"]
 Point = tuple[float, float]
 Points = tuple[Point, Point, Point, Point, Point, Point]
 PROFILE_DATA_POINTS = 6
-POINTS_FTYPE = "(x:f32,y:f32)[6]"
+
+
+@dataclass(frozen=True)
+class Record:
+    """A fixed group of scalar fields repeated in an :class:`Array` (C: a struct ``cname``)."""
+
+    cname: str
+    fields: tuple[tuple[str, str], ...]
+
+    @property
+    def spelling(self) -> str:
+        """Schema spelling of one element, e.g. ``(x:f32,y:f32)``."""
+        return "(" + ",".join(f"{name}:{ftype}" for name, ftype in self.fields) + ")"
+
+    @property
+    def size(self) -> int:
+        """Bytes of one element."""
+        return sum(SCALAR_SIZES[ftype] for _, ftype in self.fields)
+
+
+@dataclass(frozen=True)
+class Array:
+    """A payload field of ``n`` elements: a scalar type or a :class:`Record` (spec §3 spelling).
+
+    In Python an array of ``u8`` is ``bytes`` (zero-padded to ``n`` on the wire), an array of
+    records a tuple of ``n`` tuples.
+    """
+
+    element: str | Record
+    n: int
+
+    @property
+    def spelling(self) -> str:
+        """Schema spelling, e.g. ``u8[12]`` or ``(x:f32,y:f32)[6]``."""
+        element = self.element if isinstance(self.element, str) else self.element.spelling
+        return f"{element}[{self.n}]"
+
+    @property
+    def element_size(self) -> int:
+        """Bytes of one element."""
+        return SCALAR_SIZES[self.element] if isinstance(self.element, str) else self.element.size
+
+    @property
+    def size(self) -> int:
+        """Bytes of the whole array."""
+        return self.n * self.element_size
+
+
+POINT = Record("ProtoPoint", (("x", "f32"), ("y", "f32")))
+"""One profile point (x, y) of ``PROFILE_DATA``."""
+POINTS = Array(POINT, PROFILE_DATA_POINTS)
+POINTS_FTYPE = POINTS.spelling
 """Schema spelling of ``PROFILE_DATA.points`` (spec §3)."""
 
+SCALAR_SIZES: dict[str, int] = {"u8": 1, "i8": 1, "u16": 2, "i16": 2, "u32": 4, "i32": 4, "f32": 4}
 STRUCT_CODES: dict[str, str] = {
     "u8": "B",
     "i8": "b",
@@ -68,11 +120,16 @@ class MsgType(IntEnum):
     PROFILE_BEGIN = 0x0C
     PROFILE_DATA = 0x0D
     PROFILE_START = 0x0E
+    SET_SYNC = 0x0F
+    GET_SETTINGS = 0x10
+    SET_SETTINGS = 0x11
+    RESET_SETTINGS = 0x12
     HELLO_REPLY = 0x40
     ACK = 0x41
     NACK = 0x42
     TELEMETRY = 0x43
     EVENT = 0x44
+    SETTINGS = 0x45
     GROUND_TRUTH = 0x70
 
 
@@ -108,6 +165,7 @@ class TelemetryFlag(IntFlag):
     MCU_WATCHDOG_RESET = 1 << 5
     SATURATED0 = 1 << 6
     SATURATED1 = 1 << 7
+    SYNC_LED = 1 << 8
 
 
 class WheelMode(IntEnum):
@@ -128,6 +186,8 @@ class EventCode(IntEnum):
     ESTOP_CLEARED = 4
     PROFILE_DONE = 5
     PROFILE_ABORTED = 6
+    SYNC_EDGE = 7
+    SETTINGS_SAVED = 8
 
 
 class Board(IntEnum):
@@ -147,6 +207,17 @@ class Capability(IntFlag):
     GROUND_TRUTH = 1 << 3
     HW_WATCHDOG = 1 << 4
     RT_ESTOP = 1 << 5
+    SYNC_OUTPUT = 1 << 6
+    SETTINGS = 1 << 7
+
+
+class SettingsStatus(IntEnum):
+    """``HELLO_REPLY.settings``: where the settings in force came from (spec §3.2)."""
+
+    STORED = 0
+    MIGRATED = 1
+    BLANK = 2
+    CORRUPT = 3
 
 
 class WheelMask(IntFlag):
@@ -262,13 +333,54 @@ class ProfileData(NamedTuple):
     first_index: U8
     count: U8  # type: ignore[assignment]  # the spec's name; shadows tuple.count on purpose
     reserved: U8
-    points: Annotated[Points, POINTS_FTYPE]
+    points: Annotated[Points, POINTS]
 
 
 class ProfileStart(NamedTuple):
     """Starts the loaded profiles of the wheels in ``mask`` at the same control tick."""
 
     mask: U8
+
+
+NAME_BYTES = 12
+"""Length of the settings record's ``name`` (ASCII, zero-padded)."""
+Name = Annotated[bytes, Array("u8", NAME_BYTES)]
+
+
+class GetSettings(NamedTuple):
+    """Asks for the settings record; answered with :class:`Settings`."""
+
+
+class SetSettings(NamedTuple):
+    """A whole settings record to put in force and store (spec §3.2)."""
+
+    counts_per_rev: U16
+    enc0_reverse: U8
+    enc1_reverse: U8
+    motor0_reverse: U8
+    motor1_reverse: U8
+    watchdog_ms: U16
+    telemetry_hz: U16
+    kp0: F32
+    ki0: F32
+    kd0: F32
+    kff0: F32
+    kp1: F32
+    ki1: F32
+    kd1: F32
+    kff1: F32
+    name: Name
+
+
+class ResetSettings(NamedTuple):
+    """Puts the device's default settings in force and stores them."""
+
+
+class SetSync(NamedTuple):
+    """Starts (``enable`` 1) or stops (0) the sync output; ``seed`` 0 keeps the generator."""
+
+    enable: U8
+    seed: U16
 
 
 # ---------------------------------------------------------------------------------------------
@@ -293,6 +405,7 @@ class HelloReply(NamedTuple):
     watchdog_ms: U16
     baud: U32
     capabilities: U32
+    settings: U8
 
 
 class Ack(NamedTuple):
@@ -344,6 +457,32 @@ class Event(NamedTuple):
     detail: U16
 
 
+class Settings(NamedTuple):
+    """The settings record in force, answering GET_SETTINGS ``cmd_seq`` (fields as SetSettings)."""
+
+    cmd_seq: U16
+    counts_per_rev: U16
+    enc0_reverse: U8
+    enc1_reverse: U8
+    motor0_reverse: U8
+    motor1_reverse: U8
+    watchdog_ms: U16
+    telemetry_hz: U16
+    kp0: F32
+    ki0: F32
+    kd0: F32
+    kff0: F32
+    kp1: F32
+    ki1: F32
+    kd1: F32
+    kff1: F32
+    name: Name
+
+    def record(self) -> SetSettings:
+        """The record without ``cmd_seq``: what SET_SETTINGS would send back."""
+        return SetSettings(*self[1:])
+
+
 # ---------------------------------------------------------------------------------------------
 # Simulated devices only
 
@@ -364,7 +503,7 @@ class GroundTruth(NamedTuple):
     phi0_rad: F32
     phi1_rad: F32
     contact: U8
-    reserved: U8
+    sync_led: U8
     reserved2: U16
 
 
@@ -383,18 +522,42 @@ Message = (
     | ProfileBegin
     | ProfileData
     | ProfileStart
+    | SetSync
+    | GetSettings
+    | SetSettings
+    | ResetSettings
     | HelloReply
     | Ack
     | Nack
     | Telemetry
     | Event
+    | Settings
     | GroundTruth
 )
-"""Any message of protocol version 1."""
+"""Any message of protocol version 2."""
 
 
 # ---------------------------------------------------------------------------------------------
 # Layout
+
+
+@dataclass(frozen=True)
+class FieldLayout:
+    """One payload field: its name, wire type (a scalar name or an :class:`Array`), offset."""
+
+    name: str
+    wtype: str | Array
+    offset: int
+
+    @property
+    def size(self) -> int:
+        """Bytes of the field on the wire."""
+        return self.wtype.size if isinstance(self.wtype, Array) else SCALAR_SIZES[self.wtype]
+
+    @property
+    def spelling(self) -> str:
+        """The field's type as the schema text writes it (spec §3)."""
+        return self.wtype.spelling if isinstance(self.wtype, Array) else self.wtype
 
 
 @dataclass(frozen=True)
@@ -403,14 +566,15 @@ class MessageSpec:
 
     The payload is one flat ``struct`` record; ``flatten`` and ``build`` convert between a message
     and that record's value tuple (they differ from ``tuple(msg)`` and ``cls._make`` only for
-    ``PROFILE_DATA``, whose points are nested). ``build`` skips ``_make``'s length check, which
-    the fixed-size ``struct`` record makes redundant, because it runs once per received frame.
+    messages with an array of records, whose elements are nested). ``build`` skips ``_make``'s
+    length check, which the fixed-size ``struct`` record makes redundant, because it runs once per
+    received frame.
     """
 
     type: MsgType
     cls: builtins.type[Any]
-    fields: tuple[tuple[str, str], ...]
-    """(name, spec type) in payload order; ``points`` has type :data:`POINTS_FTYPE`."""
+    layout: tuple[FieldLayout, ...]
+    """Every field in payload order, with its offset: what the C++ header is generated from."""
     struct: struct.Struct
     flatten: Callable[[Any], tuple[Any, ...]]
     build: Callable[[tuple[Any, ...]], Any]
@@ -419,6 +583,11 @@ class MessageSpec:
     def name(self) -> str:
         """The spec's name of the type, e.g. ``SET_DUTY``."""
         return self.type.name
+
+    @property
+    def fields(self) -> tuple[tuple[str, str], ...]:
+        """(name, schema spelling of the type) in payload order, e.g. ``("mask", "u8")``."""
+        return tuple((f.name, f.spelling) for f in self.layout)
 
     @property
     def size(self) -> int:
@@ -434,38 +603,76 @@ class MessageSpec:
         return self.build(self.struct.unpack_from(buf, offset))
 
 
+def _struct_code(wtype: str | Array) -> str:
+    if not isinstance(wtype, Array):
+        return STRUCT_CODES[wtype]
+    if wtype.element == "u8":
+        return f"{wtype.n}s"  # bytes
+    if isinstance(wtype.element, str):
+        return STRUCT_CODES[wtype.element] * wtype.n
+    return "".join(STRUCT_CODES[ftype] for _, ftype in wtype.element.fields) * wtype.n
+
+
 def _make_spec(msg_type: MsgType, cls: type[Any]) -> MessageSpec:
     hints = get_type_hints(cls, include_extras=True)
-    fields = tuple((name, str(hints[name].__metadata__[0])) for name in cls._fields)
-    if msg_type is MsgType.PROFILE_DATA:
-        return _profile_data_spec(cls, fields)
-    st = struct.Struct("<" + "".join(STRUCT_CODES[ftype] for _, ftype in fields))
-    build: Callable[[tuple[Any, ...]], Any] = functools.partial(tuple.__new__, cls)
-    return MessageSpec(msg_type, cls, fields, st, tuple, build)
+    layout = []
+    offset = 0
+    for name in cls._fields:
+        wtype = hints[name].__metadata__[0]
+        layout.append(FieldLayout(name, wtype, offset))
+        offset += layout[-1].size
+    st = struct.Struct("<" + "".join(_struct_code(f.wtype) for f in layout))
+    assert st.size == offset, f"{cls.__name__}: struct size {st.size} != {offset}"
+    nested = [(i, f.wtype) for i, f in enumerate(layout) if isinstance(f.wtype, Array)]
+    nested = [(i, a) for i, a in nested if a.element != "u8"]
+    if not nested:
+        build: Callable[[tuple[Any, ...]], Any] = functools.partial(tuple.__new__, cls)
+        return MessageSpec(msg_type, cls, tuple(layout), st, tuple, build)
+    flatten, build = _array_codec(msg_type.name, cls, tuple(layout))
+    return MessageSpec(msg_type, cls, tuple(layout), st, flatten, build)
 
 
-def _profile_data_spec(cls: type[Any], fields: tuple[tuple[str, str], ...]) -> MessageSpec:
-    st = struct.Struct("<BBBB" + "f" * (2 * PROFILE_DATA_POINTS))
+def _array_codec(
+    name: str, cls: type[Any], layout: tuple[FieldLayout, ...]
+) -> tuple[Callable[[Any], tuple[Any, ...]], Callable[[tuple[Any, ...]], Any]]:
+    """``flatten`` and ``build`` for a message with arrays (other than ``u8`` arrays)."""
+    widths: list[tuple[int, Array | None]] = []  # per field: (flat values, array or None)
+    for f in layout:
+        if isinstance(f.wtype, Array) and f.wtype.element != "u8":
+            per = 1 if isinstance(f.wtype.element, str) else len(f.wtype.element.fields)
+            widths.append((per * f.wtype.n, f.wtype))
+        else:
+            widths.append((1, None))
 
     def flatten(msg: Any) -> tuple[Any, ...]:
-        points = msg.points
-        if len(points) != PROFILE_DATA_POINTS:
-            raise ValueError(f"PROFILE_DATA needs exactly 6 points, got {len(points)}")
-        flat = (c for point in points for c in point)
-        return (msg.wheel, msg.first_index, msg.count, msg.reserved, *flat)
+        flat: list[Any] = []
+        for value, (_, array), f in zip(msg, widths, layout, strict=True):
+            if array is None:
+                flat.append(value)
+                continue
+            if len(value) != array.n:
+                raise ValueError(f"{name}.{f.name} needs exactly {array.n}, got {len(value)}")
+            if isinstance(array.element, str):
+                flat.extend(value)
+            else:
+                flat.extend(c for element in value for c in element)
+        return tuple(flat)
 
     def build(v: tuple[Any, ...]) -> Any:
-        points = (
-            (v[4], v[5]),
-            (v[6], v[7]),
-            (v[8], v[9]),
-            (v[10], v[11]),
-            (v[12], v[13]),
-            (v[14], v[15]),
-        )
-        return cls(v[0], v[1], v[2], v[3], points)
+        out: list[Any] = []
+        i = 0
+        for width, array in widths:
+            if array is None:
+                out.append(v[i])
+            elif isinstance(array.element, str):
+                out.append(tuple(v[i : i + width]))
+            else:
+                k = len(array.element.fields)
+                out.append(tuple(tuple(v[j : j + k]) for j in range(i, i + width, k)))
+            i += width
+        return cls(*out)
 
-    return MessageSpec(MsgType.PROFILE_DATA, cls, fields, st, flatten, build)
+    return flatten, build
 
 
 MESSAGES: tuple[MessageSpec, ...] = tuple(
@@ -485,11 +692,16 @@ MESSAGES: tuple[MessageSpec, ...] = tuple(
         (MsgType.PROFILE_BEGIN, ProfileBegin),
         (MsgType.PROFILE_DATA, ProfileData),
         (MsgType.PROFILE_START, ProfileStart),
+        (MsgType.SET_SYNC, SetSync),
+        (MsgType.GET_SETTINGS, GetSettings),
+        (MsgType.SET_SETTINGS, SetSettings),
+        (MsgType.RESET_SETTINGS, ResetSettings),
         (MsgType.HELLO_REPLY, HelloReply),
         (MsgType.ACK, Ack),
         (MsgType.NACK, Nack),
         (MsgType.TELEMETRY, Telemetry),
         (MsgType.EVENT, Event),
+        (MsgType.SETTINGS, Settings),
         (MsgType.GROUND_TRUTH, GroundTruth),
     )
 )
