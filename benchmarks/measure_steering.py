@@ -1,18 +1,23 @@
 """The steering matrix of docs/steering.md: goto (0.15 m, 0.10 m, 90 deg) and the 0.2 m square
-at mu 0.31 and 0.35, on the virtual device and through the firmware in simavr (lockstep).
+at mu 0.31 and 0.35, on the virtual device and through the firmware in simavr (lockstep), with
+the body's true pose or the simulated camera (``--pose camera:sim``) as the controllers' pose.
 
-Run ``python benchmarks/measure_steering.py`` from the repository root (the firmware's ELF is
-built as the tests build it; about real time in simavr, so a few minutes). Every number comes
-from the body's true pose (the device's ground truth; the harness's body for the firmware, which
-sends none), sampled at each telemetry frame; the cross-track error every 5 mm of travel.
+Run ``python benchmarks/measure_steering.py [--pose truth|camera]`` from the repository root (the
+firmware's ELF is built as the tests build it; about real time in simavr, so several minutes).
+Every number comes from the body's true pose (the harness's body, behind the device and the
+camera), sampled at each telemetry frame; the cross-track error every 5 mm of travel.
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import math
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "conformance"))
@@ -21,7 +26,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 from backends import firmware_elf  # noqa: E402
 from harness_pose import HarnessRigs  # noqa: E402
 
+from eccbridge.cli.poseopts import open_pose  # noqa: E402
 from eccbridge.control.follow import CrossTrack, follow  # noqa: E402
+from eccbridge.control.loop import Pose, PoseSource  # noqa: E402
 from eccbridge.control.path import Path as WaypointPath  # noqa: E402
 from eccbridge.control.planar import goto_pose, wrap  # noqa: E402
 from eccbridge.studies.motion_table import build_motion_table  # noqa: E402
@@ -30,10 +37,30 @@ from sim_backend.model.planar_params import PlanarParams  # noqa: E402
 SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
 
 
+Opened = tuple[Any, PoseSource, list[Pose]]
+
+
+@contextlib.contextmanager
+def opened(rigs: HarnessRigs, url: str, source: str) -> Iterator[Opened]:
+    """The rig, the controllers' pose source (the harness's truth or the simulated camera) and
+    the true poses, one per telemetry sample."""
+    rig, truth, seen = rigs.open(url)
+    with rig:
+        rig.add_listener(truth)  # the truth of every sample (kept in seen)
+        if source == "truth":
+            yield rig, truth, seen
+            return
+        with open_pose(rig, "camera:sim", None, 0.5) as pose:
+            yield rig, pose.source, seen
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pose", choices=("truth", "camera"), default="truth")
+    source = parser.parse_args().pose
     elf = firmware_elf()
     rigs = HarnessRigs(setattr)
-    open_rig = rigs.open
+    print(f"pose source: {source}")
     print("| device | mu | goto: distance (mm) | heading (deg) | steps | time (s) "
           "| square: cross-track rms (mm) | max (mm) | end (mm) | time (s) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -42,16 +69,13 @@ def main() -> None:
             table = build_motion_table(PlanarParams(mu=mu))
             url = f"sim://?lockstep=1&mu={mu}{extra}"
             t0 = time.perf_counter()
-            rig, pose, _ = open_rig(url)
-            with rig:
+            with opened(rigs, url, source) as (rig, pose, seen):
                 g = goto_pose(rig, 0.15, 0.10, math.pi / 2, table, pose_source=pose)
                 rig.sleep(0.3)
-                end = pose(rig.latest)
-            assert end is not None
+                end = seen[-1]
             dist = math.hypot(end.x_m - 0.15, end.y_m - 0.10) * 1e3
             head = math.degrees(wrap(end.theta_rad - math.pi / 2))
-            rig, pose, seen = open_rig(url)
-            with rig:
+            with opened(rigs, url, source) as (rig, pose, seen):
                 f = follow(rig, SQUARE, table, pose_source=pose)
             ct = CrossTrack(SQUARE)
             for p in seen:

@@ -1,14 +1,14 @@
 """Steering and the gait search through the real firmware in simavr (lockstep).
 
-The firmware sends no ground truth (the harness has it), and the simulated camera of the
-tracking issue has not landed: the pose comes from the harness's body, read when the sample
-arrives, through a :data:`~eccbridge.control.loop.PoseSource`, so the controllers and the
-measurement use exactly the interface a camera or UDP source plugs into.
+The firmware sends no ground truth (the harness has it). The goto steers on the simulated
+camera alone (``eccbridge goto --pose camera:sim``) and is judged on the harness's body; the
+gait's speed is measured with the harness's body as the pose source (a
+:data:`~eccbridge.control.loop.PoseSource`, the interface the camera plugs into).
 
 The firmware runs at about real time in simavr (slower on a loaded machine), so the suite holds
 the goto at mu 0.31 and the gait's speed; the 0.2 m square (50 s of rig time) and both friction
-coefficients for both are measured by ``benchmarks/measure_steering.py`` and reported in
-docs/steering.md.
+coefficients for both, with the camera and with the harness's pose, are measured by
+``benchmarks/measure_steering.py`` and reported in docs/steering.md.
 """
 
 from __future__ import annotations
@@ -20,11 +20,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from click.testing import CliRunner
 
-from eccbridge.control.planar import goto_pose, wrap
+from eccbridge.cli import main
+from eccbridge.control.planar import wrap
 from eccbridge.studies import optimize as opt
 from eccbridge.studies.executors import LocalExecutor
-from eccbridge.studies.motion_table import build_motion_table
 from sim_backend.model.planar_params import PlanarParams
 
 sys.path.insert(0, str(Path(__file__).parent / "conformance"))
@@ -41,20 +42,26 @@ def firmware_rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[float], 
     rigs.close()
 
 
-def test_goto_a_pose_through_the_firmware(firmware_rig: Any) -> None:
-    mu = 0.31
-    rig, pose, _seen = firmware_rig(mu)
-    table = build_motion_table(PlanarParams(mu=mu))
-    result = goto_pose(rig, 0.15, 0.10, math.radians(90.0), table, pose_source=pose)
-    rig.sleep(0.3)
-    final = pose(rig.latest)
-    assert final is not None
-    print(
-        f"firmware, mu {mu}: {math.hypot(final.x_m - 0.15, final.y_m - 0.1) * 1e3:.1f} mm, "
-        f"{math.degrees(wrap(final.theta_rad - math.pi / 2)):+.1f} deg, {result.steps} steps"
-    )
-    assert math.hypot(final.x_m - 0.15, final.y_m - 0.10) <= 0.01
-    assert abs(math.degrees(wrap(final.theta_rad - math.pi / 2))) <= 5.0
+def test_goto_a_pose_through_the_firmware_on_the_simulated_camera(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
+    from test_vision_live import watch_camera
+
+    links = watch_camera(monkeypatch)
+    port = f"sim://?firmware={firmware_elf()}&lockstep=1&mu=0.31"
+    args = ["goto", "--port", port, "--x", "0.15", "--y", "0.10", "--heading", "90",
+            "--pose", "camera:sim", "--no-progress"]  # fmt: skip
+    res = CliRunner().invoke(main, args)
+    assert res.exit_code == 0, res.output
+    assert "simulated camera" in res.stdout and "frame-to-pose latency" in res.stdout
+    device = links[0].device.inner  # the camera's tap on the firmware's harness
+    assert "FirmwareDevice" in type(device).__name__
+    truth = device.body.truth()  # the body itself, not what the camera said
+    dist = math.hypot(truth.x_m - 0.15, truth.y_m - 0.10)
+    head = math.degrees(wrap(truth.theta_rad - math.pi / 2))
+    print(res.stdout, f"firmware, camera, mu 0.31: truth {dist * 1e3:.1f} mm, {head:+.1f} deg")
+    assert dist <= 0.01 and abs(head) <= 5.0
 
 
 def test_the_best_gait_runs_through_the_firmware_at_the_predicted_speed(
