@@ -34,6 +34,8 @@ from eccbridge.control.planar import goto_pose, wrap  # noqa: E402
 from eccbridge.studies.motion_table import build_motion_table  # noqa: E402
 from sim_backend.model.planar_params import PlanarParams  # noqa: E402
 
+CAMERA = "camera:sim?centre_x_m=0.1&centre_y_m=0.1&view_m=0.7"
+"""The simulated camera above the square's centre, seeing all of it and the body around it."""
 SQUARE = WaypointPath(((0.0, 0.0), (0.2, 0.0), (0.2, 0.2), (0.0, 0.2), (0.0, 0.0)), None, "square")
 
 
@@ -50,7 +52,7 @@ def opened(rigs: HarnessRigs, url: str, source: str) -> Iterator[Opened]:
         if source == "truth":
             yield rig, truth, seen
             return
-        with open_pose(rig, "camera:sim", None, 0.5) as pose:
+        with open_pose(rig, CAMERA, None, 0.5) as pose:
             yield rig, pose.source, seen
 
 

@@ -13,6 +13,7 @@ coefficients for both, with the camera and with the harness's pose, are measured
 
 from __future__ import annotations
 
+import csv
 import math
 import sys
 from collections.abc import Callable, Iterator
@@ -43,16 +44,17 @@ def firmware_rig(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[float], 
 
 
 def test_goto_a_pose_through_the_firmware_on_the_simulated_camera(
-    monkeypatch: pytest.MonkeyPatch,
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
     pytest.importorskip("cv2")  # the vision extra; ./dev test installs it, so this never skips
     from test_vision_live import watch_camera
 
     links = watch_camera(monkeypatch)
     port = f"sim://?firmware={firmware_elf()}&lockstep=1&mu=0.31"
-    args = ["goto", "--port", port, "--x", "0.15", "--y", "0.10", "--heading", "90",
-            "--pose", "camera:sim", "--no-progress"]  # fmt: skip
-    res = CliRunner().invoke(main, args)
+    csv_path = tmp_path / "goto.csv"
+    xy = ["--x", "0.15", "--y", "0.10", "--heading", "90"]
+    args = ["goto", "--port", port, *xy, "--pose", "camera:sim", "--csv", str(csv_path)]
+    res = CliRunner().invoke(main, [*args, "--no-progress"])
     assert res.exit_code == 0, res.output
     assert "simulated camera" in res.stdout and "frame-to-pose latency" in res.stdout
     device = links[0].device.inner  # the camera's tap on the firmware's harness
@@ -62,6 +64,10 @@ def test_goto_a_pose_through_the_firmware_on_the_simulated_camera(
     head = math.degrees(wrap(truth.theta_rad - math.pi / 2))
     print(res.stdout, f"firmware, camera, mu 0.31: truth {dist * 1e3:.1f} mm, {head:+.1f} deg")
     assert dist <= 0.01 and abs(head) <= 5.0
+    with csv_path.open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {"pose_x_m", "pose_y_m", "pose_theta_rad"} <= set(rows[0])
+    assert float(rows[-1]["pose_x_m"]) == pytest.approx(0.15, abs=0.01)  # the camera's, per row
 
 
 def test_the_best_gait_runs_through_the_firmware_at_the_predicted_speed(
