@@ -34,11 +34,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 from eccbridge import protocol as p
 from eccbridge.control.errors import GotoError
 from eccbridge.control.loop import (
     STOPPED,
+    Controller,
     ControlLoop,
     LoopStats,
     Pose,
@@ -279,9 +281,37 @@ def require_pose_source(rig: Rig) -> None:
         raise UsageError(NO_POSE_MESSAGE)
 
 
-def run_until_ended(loop: ControlLoop, keep_ended: bool) -> tuple[LoopStats, EccbridgeError | None]:
-    """Run ``loop``; a run the device ends (:data:`DEVICE_ENDED`) raises, or with ``keep_ended``
-    returns its statistics so far and the error (the wheels are stopped either way)."""
+class Finishing(Controller, Protocol):
+    """A controller that says when it is done (goto's, the planar ones)."""
+
+    done: bool
+
+
+def run_controller(
+    rig: Rig,
+    controller: Finishing,
+    *,
+    rate_hz: float = 50.0,
+    telemetry_hz: int = 100,
+    pose_source: PoseSource = truth_pose,
+    on_tick: Callable[[Tick, LoopStats], None] | None = None,
+    keep_ended: bool = False,
+) -> tuple[LoopStats, EccbridgeError | None]:
+    """Run ``controller`` in a :class:`ControlLoop` at ``rate_hz`` until it is done, with
+    telemetry (and ground truth) at ``telemetry_hz``; the wheels end stopped. A run the device
+    ends (:data:`DEVICE_ENDED`) raises, or with ``keep_ended`` returns its statistics so far and
+    the error. Refuses a device without ground truth when the pose source is the ground truth."""
+    if pose_source is truth_pose:
+        require_pose_source(rig)
+    rig.set_telemetry(telemetry_hz, ground_truth=True)
+    loop = ControlLoop(
+        rig,
+        controller,
+        rate_hz,
+        pose_source=pose_source,
+        until=lambda: controller.done,
+        on_tick=on_tick,
+    )
     try:
         return loop.run(), None
     except DEVICE_ENDED as exc:
@@ -308,10 +338,7 @@ def goto(
     without a position source and :class:`GotoError` when the target is not reached in time; a
     run the device ends raises its error, or with ``keep_ended`` returns with ``ended`` set.
     """
-    if pose_source is truth_pose:
-        require_pose_source(rig)
     controller = GotoController(target_m, settings)
-    rig.set_telemetry(telemetry_hz, ground_truth=True)
     first: list[Sample] = []
     last: list[Sample] = []
 
@@ -322,15 +349,10 @@ def goto(
 
     rig.add_listener(keep)
     try:
-        loop = ControlLoop(
-            rig,
-            controller,
-            rate_hz,
-            pose_source=pose_source,
-            until=lambda: controller.done,
-            on_tick=on_tick,
-        )
-        stats, ended = run_until_ended(loop, keep_ended)
+        stats, ended = run_controller(
+            rig, controller, rate_hz=rate_hz, telemetry_hz=telemetry_hz,
+            pose_source=pose_source, on_tick=on_tick, keep_ended=keep_ended,
+        )  # fmt: skip
     finally:
         rig.remove_listener(keep)
     revs = 0.0

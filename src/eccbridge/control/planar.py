@@ -32,21 +32,17 @@ table says a cut lifts a foot.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 from eccbridge.control.errors import GotoError
-from eccbridge.control.goto import require_pose_source, run_until_ended
+from eccbridge.control.goto import run_controller
 from eccbridge.control.loop import (
     STOPPED,
-    ControlLoop,
     LoopStats,
     Pose,
-    PoseSource,
     Tick,
     WheelCommand,
-    truth_pose,
 )
 from eccbridge.control.motion import TAU, MotionTable, PrimitiveModel, apply_motion
 from eccbridge.errors import EccbridgeError, UsageError
@@ -481,30 +477,12 @@ class PoseResult:
 
 
 def run_steering(
-    rig: Rig,
-    controller: Steering,
-    *,
-    rate_hz: float = 50.0,
-    telemetry_hz: int = 100,
-    pose_source: PoseSource = truth_pose,
-    on_tick: Callable[[Tick, LoopStats], None] | None = None,
-    keep_ended: bool = False,
+    rig: Rig, controller: Steering, **loop_options: Any
 ) -> tuple[LoopStats, EccbridgeError | None]:
-    """Run a planar controller in a :class:`ControlLoop` until it is done; wheels end stopped.
-    A run the device ends raises, or with ``keep_ended`` returns its error (the controller
-    must have seen a pose: without one there is nothing to summarise, and it raises anyway)."""
-    if pose_source is truth_pose:
-        require_pose_source(rig)
-    rig.set_telemetry(telemetry_hz, ground_truth=True)
-    loop = ControlLoop(
-        rig,
-        controller,
-        rate_hz,
-        pose_source=pose_source,
-        until=lambda: controller.done,
-        on_tick=on_tick,
-    )
-    stats, ended = run_until_ended(loop, keep_ended)
+    """:func:`~eccbridge.control.goto.run_controller` for a planar controller; with
+    ``keep_ended`` a run the device ended returns only if the controller has seen a pose
+    (without one there is nothing to summarise)."""
+    stats, ended = run_controller(rig, controller, **loop_options)
     if ended is not None and controller.pose is None:
         raise ended
     return stats, ended
