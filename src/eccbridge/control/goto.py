@@ -106,6 +106,14 @@ class GotoSettings:
             raise UsageError("goto: the duty sign must be -1 or +1")
 
 
+def tick_pose(tick: Tick, pose_wait_s: float, message: str) -> Pose | None:
+    """The tick's pose; None while one may still come (the controller keeps the wheels
+    stopped), a :class:`UsageError` with ``message`` once ``pose_wait_s`` passed without one."""
+    if tick.pose is None and tick.t_s >= pose_wait_s:
+        raise UsageError(message)
+    return tick.pose
+
+
 @dataclass(frozen=True, slots=True)
 class GotoResult:
     """How a goto ended."""
@@ -166,10 +174,8 @@ class GotoController:
 
     def __call__(self, tick: Tick) -> WheelCommand | None:
         self.t_s = tick.t_s
-        pose = tick.pose
+        pose = tick_pose(tick, self.s.pose_wait_s, NO_POSE_MESSAGE)
         if pose is None:
-            if tick.t_s >= self.s.pose_wait_s:
-                raise UsageError(NO_POSE_MESSAGE)
             return STOPPED
         if self.start_x is None:
             self.start_x = pose.x_m

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from eccbridge.control.errors import GotoError
-from eccbridge.control.goto import run_controller
+from eccbridge.control.goto import run_controller, tick_pose
 from eccbridge.control.loop import (
     STOPPED,
     LoopStats,
@@ -247,10 +247,8 @@ class Steering:
 
     def __call__(self, tick: Tick) -> WheelCommand | None:
         self.t_s = tick.t_s
-        pose = tick.pose
+        pose = tick_pose(tick, self.s.pose_wait_s, NO_POSE_MESSAGE)
         if pose is None:
-            if tick.t_s >= self.s.pose_wait_s:
-                raise UsageError(NO_POSE_MESSAGE)
             return STOPPED
         if self.start_pose is None:
             self.start_pose = pose
