@@ -1,10 +1,11 @@
 """Benchmark of the study executors: a 200-run sweep on local processes and on Dask.
 
-Run ``python benchmarks/bench_studies.py`` from the repository root. Measured in the same run,
-best and median of three (the machine is shared and noisy):
+Run ``python benchmarks/bench_studies.py [--revs N]`` from the repository root. Measured in the
+same run, best and median of three (the machine is shared and noisy):
 
-* the wall time of one 200-run grid (planar model, longitudinal wheel, 2 revolutions from rest,
-  mu 0.30..0.52 and both senses) on 1 and on 2 workers, local processes
+* the wall time of one 200-run grid (planar model, longitudinal wheel, ``--revs`` revolutions
+  from rest, 11 by default as ``eccbridge sweep`` runs them; mu 0.30..0.52 and both senses) on 1
+  and on 2 workers, local processes
   (:class:`~eccbridge.studies.executors.LocalExecutor`, pool start included) and a Dask local
   cluster of as many worker processes on 127.0.0.1 (:class:`DaskExecutor`, the cluster started
   beforehand: a Dask cluster is long-lived; its start-up is reported on its own);
@@ -14,6 +15,7 @@ best and median of three (the machine is shared and noisy):
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
 
@@ -25,15 +27,15 @@ REPEATS = 3
 GOAL = 1.2
 
 
-def cases() -> list[SweepCase]:
+def cases(revs: float) -> list[SweepCase]:
     """The grid: 100 friction coefficients, both senses."""
     mus = [0.30 + 0.22 * k / (RUNS // 2 - 1) for k in range(RUNS // 2)]
-    return grid(mus, [1.0, -1.0], ["long"], revs=2.0)
+    return grid(mus, [1.0, -1.0], ["long"], revs=revs)
 
 
-def timed(workers: int, ex: Executor | None = None) -> float:
+def timed(revs: float, workers: int, ex: Executor | None = None) -> float:
     """Wall time of the grid on ``ex``, or on a fresh local pool of ``workers``."""
-    work = cases()
+    work = cases(revs)
     t0 = time.perf_counter()
     if ex is None:
         with LocalExecutor(workers) as local:
@@ -50,14 +52,18 @@ def best_median(walls: list[float]) -> tuple[float, float]:
 
 
 def main() -> None:
-    print(f"{RUNS}-run sweep (planar model, 2 revolutions each), best / median of {REPEATS}:")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--revs", type=float, default=11.0, help="revolutions per run (11)")
+    revs = parser.parse_args().revs
+    print(f"{RUNS}-run sweep (planar model, {revs:g} revolutions each), best / median of "
+          f"{REPEATS}:")  # fmt: skip
     walls: dict[tuple[str, int], tuple[float, float]] = {}
     for n in (1, 2):
-        walls[("local", n)] = best_median([timed(n) for _ in range(REPEATS)])
+        walls[("local", n)] = best_median([timed(revs, n) for _ in range(REPEATS)])
         t0 = time.perf_counter()
         with DaskExecutor(f"local:{n}") as ex:
             start = time.perf_counter() - t0
-            walls[("dask", n)] = best_median([timed(n, ex) for _ in range(REPEATS)])
+            walls[("dask", n)] = best_median([timed(revs, n, ex) for _ in range(REPEATS)])
         print(f"  Dask local cluster of {n} worker(s) started in {start:.1f} s (not timed below)")
     for (kind, n), (best, med) in walls.items():
         print(f"  {kind:5} {n} worker(s): {best:6.2f} s best, {med:6.2f} s median, "
