@@ -187,7 +187,9 @@ def session(
     recording = None
     try:
         recording = start_recording(rig, save_path, viewer, meta)
-        with open_pose(rig, pose_text, calib_path, pose_lost_s, recording=recording) as pose:
+        with open_pose(
+            rig, pose_text, calib_path, pose_lost_s, recording=recording, sync_csv=csv_path
+        ) as pose:
             if csv_path is not None:
                 truth = rig.info.has(p.Capability.GROUND_TRUTH)
                 csv = CsvWriter(csv_path, truth=truth, **pose.csv_columns())
