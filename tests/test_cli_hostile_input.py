@@ -30,7 +30,7 @@ ALARM_S = 30
 """Longest one example may take: a guard against a hang (then the example fails)."""
 
 BAD_NUMBERS = ("nan", "inf", "-inf", "1e300", "-1e300", "abc", "", "1e-30", "0x10", "-0")
-# 1e-300 (a denormal duty) is left out until the planar model's defect below is fixed.
+# 1e-300 (a denormal duty) is left out of the draws: the sweep's case is tested on its own below.
 BAD_TEXTS = ("\x00", "=", "a=b=c", "w9=duty:1@1s", "mu=nan", "é", " ", "sim://?mu=nan")
 
 
@@ -268,11 +268,12 @@ def test_the_campaign_defects_end_in_one_line(
 
 
 def test_sweep_with_a_denormal_duty_ends_in_one_line(tmp_path: Path) -> None:
-    """Found by the hostile-input test: a denormal duty divides by zero in the planar model's
-    friction gauge (sim_backend/model/planar.py gauge; the model's to fix). The sweep retries
-    such a run once and records it as failed (issue 19: never dropped), so the command ends."""
+    """Found by the hostile-input test: a denormal duty divided by zero in the planar model's
+    friction gauge (fixed with the model's C advance: now the wheel just never turns). Either
+    way the sweep ends, and the run is in the table with its reason (issue 19: never dropped)."""
     args = ["sweep", "--mu", "0.3", "--duty", "1e-300", "--wheel", "long", "--revs", "0.2",
             "--workers", "1", "--no-progress", "--out", str(tmp_path / "s")]  # fmt: skip
     check_outcome(args, tmp_path, known=True)
     row = (tmp_path / "s" / "sweep.csv").read_text().splitlines()[1]
-    assert row.endswith("failed: ZeroDivisionError: float division by zero"), row
+    assert row.startswith("long,1e-300,0.3,"), row
+    assert row.endswith("not 0.2 revolutions within 60 s"), row

@@ -186,6 +186,10 @@ class ParamSet:
         return {name: getattr(self, name) for name in self.SPEC}
 
 
+MAX_PARAMS_BYTES = 1 << 20
+"""The largest parameter file read."""
+
+
 def read_toml_values(path: str | Path, names: Iterable[str], unknown: Any) -> Overrides:
     """The ``NAME = number`` lines of a TOML parameter file, each name one of ``names``.
 
@@ -196,7 +200,10 @@ def read_toml_values(path: str | Path, names: Iterable[str], unknown: Any) -> Ov
     known = set(names)
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_PARAMS_BYTES + 1)  # a device such as /dev/full has no end
+        if len(raw) > MAX_PARAMS_BYTES:
+            raise UsageError(f"parameter file {path} is larger than {MAX_PARAMS_BYTES >> 20} MiB")
+        data = tomllib.loads(raw.decode("utf-8"))
     except OSError as exc:
         raise UsageError(f"cannot read parameter file {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:

@@ -265,10 +265,10 @@ def motion_table_from_mapping(data: Mapping[str, Any], where: str) -> MotionTabl
 
 def load_motion_table(path: Path) -> MotionTable:
     """A table from a TOML file written by :meth:`MotionTable.to_toml`."""
+    from eccbridge.control.path import read_text_file
+
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise UsageError(f"cannot read motion table {path}: {exc.strerror or exc}") from None
+        data = tomllib.loads(read_text_file(path, "motion table"))
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"motion table {path}: not valid TOML: {exc}") from None
     return motion_table_from_mapping(data, f"motion table {path}")

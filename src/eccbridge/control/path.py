@@ -113,13 +113,31 @@ def _num(value: Any, where: str) -> float:
         raise UsageError(f"{where}: expected a number, got {value!r}") from None
 
 
+MAX_FILE_BYTES = 16 << 20
+"""The largest input file read (a path, a motion table): a device such as /dev/zero has no end."""
+
+
+def read_text_file(path: FsPath, what: str) -> str:
+    """The text of the small input file ``path`` (``what``: the kind, for messages), or one
+    :class:`UsageError` saying why not: unreadable, larger than :data:`MAX_FILE_BYTES`, not
+    UTF-8 text."""
+    try:
+        with path.open("rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise UsageError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise UsageError(f"{what} {path} is larger than {MAX_FILE_BYTES >> 20} MiB")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UsageError(f"{what} {path} is not a text file (UTF-8)") from None
+
+
 def load_path(path: FsPath) -> Path:
     """A path from a CSV or TOML file of waypoints (module notes)."""
     name = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise UsageError(f"cannot read path {name}: {exc.strerror or exc}") from None
+    text = read_text_file(path, "path")
     points: list[tuple[float, float]] = []
     heading: float | None = None
     if path.suffix.lower() == ".toml":
