@@ -34,11 +34,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 from eccbridge import protocol as p
 from eccbridge.control.errors import GotoError
 from eccbridge.control.loop import (
     STOPPED,
+    Controller,
     ControlLoop,
     LoopStats,
     Pose,
@@ -47,8 +49,8 @@ from eccbridge.control.loop import (
     WheelCommand,
     truth_pose,
 )
-from eccbridge.errors import UsageError
-from eccbridge.rig import Rig, Sample
+from eccbridge.errors import EccbridgeError, UsageError
+from eccbridge.rig import HostTimeoutError, ModelStoppedError, Rig, Sample
 
 MODEL_PLUS_X_DUTY_SIGN = -1.0
 """The sign of duty that moves the case towards +x in the paper's model (and the simulated rig)."""
@@ -60,6 +62,11 @@ NO_POSE_MESSAGE = (
 
 REVERSE_SLACK_M = 0.05
 """Wrong-way travel allowed after the sense was flipped (the wheel brakes and reverses)."""
+
+DEVICE_ENDED: tuple[type[EccbridgeError], ...] = (HostTimeoutError, ModelStoppedError)
+"""The errors with which the device ends a controller's run on its own (its host watchdog, the
+simulated model stopped): with ``keep_ended`` the controllers return their result so far with
+``ended`` set, so that a command can print its summary before it fails, as ``run`` does."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,6 +106,14 @@ class GotoSettings:
             raise UsageError("goto: the duty sign must be -1 or +1")
 
 
+def tick_pose(tick: Tick, pose_wait_s: float, message: str) -> Pose | None:
+    """The tick's pose; None while one may still come (the controller keeps the wheels
+    stopped), a :class:`UsageError` with ``message`` once ``pose_wait_s`` passed without one."""
+    if tick.pose is None and tick.t_s >= pose_wait_s:
+        raise UsageError(message)
+    return tick.pose
+
+
 @dataclass(frozen=True, slots=True)
 class GotoResult:
     """How a goto ended."""
@@ -112,6 +127,8 @@ class GotoResult:
     approaches: int
     sign_flipped: bool
     loop: LoopStats
+    ended: EccbridgeError | None = None
+    """What the device ended the run with (only with ``keep_ended``; None: it ran to its end)."""
 
     @property
     def error_m(self) -> float:
@@ -157,10 +174,8 @@ class GotoController:
 
     def __call__(self, tick: Tick) -> WheelCommand | None:
         self.t_s = tick.t_s
-        pose = tick.pose
+        pose = tick_pose(tick, self.s.pose_wait_s, NO_POSE_MESSAGE)
         if pose is None:
-            if tick.t_s >= self.s.pose_wait_s:
-                raise UsageError(NO_POSE_MESSAGE)
             return STOPPED
         if self.start_x is None:
             self.start_x = pose.x_m
@@ -272,6 +287,45 @@ def require_pose_source(rig: Rig) -> None:
         raise UsageError(NO_POSE_MESSAGE)
 
 
+class Finishing(Controller, Protocol):
+    """A controller that says when it is done (goto's, the planar ones)."""
+
+    done: bool
+
+
+def run_controller(
+    rig: Rig,
+    controller: Finishing,
+    *,
+    rate_hz: float = 50.0,
+    telemetry_hz: int = 100,
+    pose_source: PoseSource = truth_pose,
+    on_tick: Callable[[Tick, LoopStats], None] | None = None,
+    keep_ended: bool = False,
+) -> tuple[LoopStats, EccbridgeError | None]:
+    """Run ``controller`` in a :class:`ControlLoop` at ``rate_hz`` until it is done, with
+    telemetry (and ground truth) at ``telemetry_hz``; the wheels end stopped. A run the device
+    ends (:data:`DEVICE_ENDED`) raises, or with ``keep_ended`` returns its statistics so far and
+    the error. Refuses a device without ground truth when the pose source is the ground truth."""
+    if pose_source is truth_pose:
+        require_pose_source(rig)
+    rig.set_telemetry(telemetry_hz, ground_truth=True)
+    loop = ControlLoop(
+        rig,
+        controller,
+        rate_hz,
+        pose_source=pose_source,
+        until=lambda: controller.done,
+        on_tick=on_tick,
+    )
+    try:
+        return loop.run(), None
+    except DEVICE_ENDED as exc:
+        if not keep_ended:
+            raise
+        return loop.stats, exc
+
+
 def goto(
     rig: Rig,
     target_m: float,
@@ -281,17 +335,16 @@ def goto(
     telemetry_hz: int = 100,
     pose_source: PoseSource = truth_pose,
     on_tick: Callable[[Tick, LoopStats], None] | None = None,
+    keep_ended: bool = False,
 ) -> GotoResult:
     """Drive the body of ``rig`` to ``target_m`` from where it is now; the wheels end stopped.
 
     Asks for telemetry (with ground truth) at ``telemetry_hz`` and runs a :class:`GotoController`
     in a :class:`~eccbridge.control.loop.ControlLoop` at ``rate_hz``. Raises :class:`UsageError`
-    without a position source and :class:`GotoError` when the target is not reached in time.
+    without a position source and :class:`GotoError` when the target is not reached in time; a
+    run the device ends raises its error, or with ``keep_ended`` returns with ``ended`` set.
     """
-    if pose_source is truth_pose:
-        require_pose_source(rig)
     controller = GotoController(target_m, settings)
-    rig.set_telemetry(telemetry_hz, ground_truth=True)
     first: list[Sample] = []
     last: list[Sample] = []
 
@@ -302,15 +355,10 @@ def goto(
 
     rig.add_listener(keep)
     try:
-        loop = ControlLoop(
-            rig,
-            controller,
-            rate_hz,
-            pose_source=pose_source,
-            until=lambda: controller.done,
-            on_tick=on_tick,
-        )
-        stats = loop.run()
+        stats, ended = run_controller(
+            rig, controller, rate_hz=rate_hz, telemetry_hz=telemetry_hz,
+            pose_source=pose_source, on_tick=on_tick, keep_ended=keep_ended,
+        )  # fmt: skip
     finally:
         rig.remove_listener(keep)
     revs = 0.0
@@ -325,4 +373,5 @@ def goto(
         approaches=controller.approaches,
         sign_flipped=controller.flips > 0,
         loop=stats,
+        ended=ended,
     )
