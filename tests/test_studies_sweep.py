@@ -18,7 +18,7 @@ from eccbridge.errors import UsageError
 from eccbridge.studies import executors
 from eccbridge.studies.executors import Executor, ExecutorError, LocalExecutor, Outcome
 from eccbridge.studies.profile_model import run_profile_on_model
-from eccbridge.studies.sweep import SweepCase, run_case, sweep_cases
+from eccbridge.studies.sweep import SweepCase, parse_param, run_case, sweep_cases
 from sim_backend.model.planar_params import PlanarParams
 
 
@@ -41,6 +41,16 @@ def test_the_grid_is_the_product_first_name_slowest() -> None:
         (0.4, 0.31), (0.4, 0.35), (0.4, 0.5), (0.5, 0.31), (0.5, 0.35), (0.5, 0.5),
     ]  # fmt: skip
     assert cases[0].planar_params().m1_kg == 0.4 and cases[0].revs == 2
+
+
+def test_surfaces_by_name_and_a_base_parameter_set() -> None:
+    name, values = parse_param("mu=glass,0.31,Plywood")
+    assert name == "mu" and [float(v) for v in values] == [0.52, 0.31, 0.34]
+    base = PlanarParams(mu=0.4, m1_kg=0.45)
+    (case,) = sweep_cases([("duty", ["1"])], base=base)
+    assert case.planar_params() == base  # the file's values, mu included
+    (case,) = sweep_cases([("m1_kg", ["0.4"])], base=base)
+    assert case.planar_params() == PlanarParams(mu=0.4, m1_kg=0.4)  # the grid's name wins
 
 
 @pytest.mark.parametrize(
@@ -98,12 +108,27 @@ def test_any_parameter_and_a_profile_on_the_command_line(tmp_path: Path) -> None
     assert (tmp_path / "b" / "sweep.svg").read_text().startswith("<svg")
 
 
+def test_a_fitted_parameter_file_and_surface_names(tmp_path: Path) -> None:
+    twin = tmp_path / "twin.toml"
+    twin.write_text("m1_kg = 0.4\nmu = 0.9\n")
+    runs = {}
+    for label, extra in (("file", ["--params", str(twin)]), ("plain", [])):
+        code, _, err = invoke("--mu", "glass", "--duty", "1", "--wheel", "long", "--revs", "2",
+                              "--workers", "1", "--out", str(tmp_path / label), *extra)  # fmt: skip
+        assert code == 0, err
+        (runs[label],) = read(tmp_path / label / "sweep.csv")
+    assert runs["file"]["mu"] == runs["plain"]["mu"] == "0.52"  # --mu overrides the file's mu
+    assert runs["file"]["displacement_mm"] != runs["plain"]["displacement_mm"]  # its m1_kg
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
         (["--param", "nonsense=1"], "not a parameter"),
         (["--param", "mu"], "expected NAME=v1,v2"),
-        (["--param", "mu=a"], "'a' is not a number"),
+        (["--param", "mu=a"], "'a' is neither a number nor a known surface"),
+        (["--param", "m1_kg=a"], "'a' is not a number"),
+        (["--params", "/nonexistent.toml"], "cannot read parameter file"),
         (["--profile", "w0=duty:-1@2rev", "--duty", "1"], "the profile drives the wheels"),
         (["--scheduler", "udp://x"], "expected tcp://HOST:PORT or local:N"),
         (["--scheduler", "local:0"], "N >= 1"),

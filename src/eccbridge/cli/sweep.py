@@ -58,8 +58,11 @@ def grid_axes(
 @click.option("--profile", "profile_spec", default=None,
               help="Run this profile (TOML file or inline) on the model instead of one wheel "
               "at a duty.")  # fmt: skip
-@click.option("--mu", "mus", default=None, help=f"Short for --param mu=... (default with no "
-              f"--param: {TABLE2_MUS}, Table 2).")  # fmt: skip
+@click.option("--params", "params_file", type=click.Path(path_type=Path), default=None,
+              help="Model parameters (TOML, e.g. written by eccbridge fit) the grid starts "
+              "from; the grid's names override them.")  # fmt: skip
+@click.option("--mu", "mus", default=None, help=f"Short for --param mu=...: numbers or surface "
+              f"names (default with no --param: {TABLE2_MUS}, Table 2).")  # fmt: skip
 @click.option("--duty", "duties", default=None, help="Short for --param duty=... (default 1,-1).")
 @click.option("--wheel", "wheels", default=None,
               help="Short for --param wheel=... (long, trans; default both).")  # fmt: skip
@@ -82,6 +85,7 @@ def grid_axes(
 def command(
     params: tuple[str, ...],
     profile_spec: str | None,
+    params_file: Path | None,
     mus: str | None,
     duties: str | None,
     wheels: str | None,
@@ -97,6 +101,7 @@ def command(
     from eccbridge.studies.executors import ExecutorError, make_executor
     from eccbridge.studies.sweep import StreamedCsv, SweepResult, run_sweep, sweep_cases
     from eccbridge.studies.sweep import write_outputs as write
+    from sim_backend.model.planar_params import PlanarParams
 
     if max_steps < 1:
         raise UsageError(f"--max-steps must be >= 1, got {max_steps}")
@@ -108,7 +113,8 @@ def command(
         raise UsageError(f"--out {out_dir}: {exc.strerror or exc}") from None
     profile = profiles.load(profile_spec) if profile_spec is not None else None
     axes = grid_axes(params, profile, [("wheel", wheels), ("duty", duties), ("mu", mus)])
-    cases = sweep_cases(axes, profile, revs, max_steps)
+    base = PlanarParams.from_sources(params_file) if params_file is not None else None
+    cases = sweep_cases(axes, profile, revs, max_steps, base)
     results = []
     streamed = None
     bar: ProgressBar[int]

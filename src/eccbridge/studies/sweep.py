@@ -222,6 +222,10 @@ def _values(name: str, texts: Sequence[str]) -> list[str]:
             if w not in WHEELS:
                 raise UsageError(f"unknown wheel {w!r} (known: {', '.join(WHEELS)})")
         return list(texts)
+    if name == "mu":  # a surface of the library by name, as wherever --mu is taken
+        from eccbridge.surfaces import lookup_mu
+
+        return [t if _is_number(t) else f"{lookup_mu(t)!r}" for t in texts]
     for t in texts:
         try:
             v = float(t)
@@ -230,6 +234,14 @@ def _values(name: str, texts: Sequence[str]) -> list[str]:
         if not math.isfinite(v):
             raise UsageError(f"--param {name}: {t!r} is not a finite number")
     return list(texts)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def parse_param(item: str) -> tuple[str, list[str]]:
@@ -269,8 +281,12 @@ def sweep_cases(
     profile: Profile | None = None,
     revs: float = 11.0,
     max_steps: int = 200_000,
+    base: PlanarParams | None = None,
 ) -> list[SweepCase]:
-    """The product of the ``(name, values)`` lists (the first varies slowest); see the notes."""
+    """The product of the ``(name, values)`` lists (the first varies slowest); see the notes.
+
+    ``base`` is the model's parameters before the grid's values (``sweep --params FILE``: a
+    fitted twin of a physical rig); the grid's names override it."""
     names = [n for n, _ in params]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -288,10 +304,12 @@ def sweep_cases(
         )
     if not (math.isfinite(revs) and 0.0 < revs <= MAX_REVS):
         raise UsageError(f"revs must be in (0, {MAX_REVS:g}], got {revs}")
+    defaults = PlanarParams().as_dict()
+    base_values = {k: v for k, v in (base or PlanarParams()).as_dict().items() if v != defaults[k]}
     cases = []
     for combo in itertools.product(*[vals for _, vals in params]):
         values = dict(zip(names, combo, strict=True))
-        model: dict[str, float] = {}
+        model = dict(base_values)
         prof = profile
         for name, text in values.items():
             if name in PLANAR_SPEC:
