@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from eccbridge import protocol as p
-from sim_backend.avr.build import build_firmware
+from eccbridge.firmware import build
 from sim_backend.avr.device import FirmwareDevice
 from sim_backend.avr.harness import VECTOR_NAMES
 from sim_backend.device.body import LineModel
@@ -135,7 +135,13 @@ def main() -> None:
     seconds = 0.5 if args.quick else 2.0
     with tempfile.TemporaryDirectory(prefix="eccbridge-bench-fw-") as tmp:
         for baud in (115200, 1_000_000):
-            elf = build_firmware(Path(tmp) / str(baud), tick_pin=True, baud=baud)
+            elf = build(
+                "uno",
+                baud=baud,
+                flags=["-DECCB_TICK_PIN=1"],
+                build_dir=Path(tmp) / str(baud),
+                toolchain="offline",
+            ).elf
             label = f"Uno, {baud} baud, 1 kHz control, both wheels flat out"
             report(measure(elf, baud, label, seconds))
             if baud == 115200:

@@ -24,10 +24,12 @@ def load_bench() -> ModuleType:
 
 def test_cycle_measurements_are_deterministic_and_plausible(tmp_path: Path) -> None:
     firmware_elf()  # skips (or fails in CI) without the tools
-    from sim_backend.avr.build import build_firmware
+    from eccbridge.firmware import build
 
     bench = load_bench()
-    elf = build_firmware(tmp_path / "tick", tick_pin=True)
+    elf = build(
+        "uno", flags=["-DECCB_TICK_PIN=1"], build_dir=tmp_path / "tick", toolchain="offline"
+    ).elf
     a = bench.measure(elf, 115200, "a", 0.2, warmup=0.3)
     b = bench.measure(elf, 115200, "b", 0.2, warmup=0.3)
     assert a.tel_hz == 142 and a.frames in (28, 29, 30)

@@ -1,12 +1,12 @@
 """Build the simavr harness (``harness.c``) into a shared library, once per source version.
 
-The library is built and cached by :mod:`sim_backend.native`.
+The library is built and cached by :mod:`sim_backend.native`. The firmware itself (the ELF the
+harness runs) is built by the host, :mod:`eccbridge.firmware`: the simulator only runs one.
 """
 
 from __future__ import annotations
 
 import shutil
-import subprocess
 from pathlib import Path
 
 from sim_backend.native import NativeBuildError, build_library
@@ -42,30 +42,3 @@ def library_path() -> Path:
         "the simavr harness",
         [*missing, "(Debian: apt-get install gcc libsimavr-dev)"] if missing else (),
     )
-
-
-FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware" / "arduino"
-FIRMWARE_TOOLS = ("make", "avr-gcc", "avr-g++", "avr-objcopy", "avr-size")
-
-
-def build_firmware(build_dir: Path, *, tick_pin: bool = False, baud: int | None = None) -> Path:
-    """Build the Uno sketch (``make -C firmware/arduino``) into ``build_dir``; the ELF's path.
-
-    ``tick_pin`` builds with ``ECCB_TICK_PIN=1`` (D13 high during each control tick), which is
-    how the harness times the control loop.
-    """
-    missing = [t for t in FIRMWARE_TOOLS if shutil.which(t) is None]
-    if missing:
-        raise HarnessBuildError("cannot build the firmware: missing " + ", ".join(missing))
-    cmd = ["make", "-C", str(FIRMWARE_DIR), "--no-print-directory", f"BUILD_DIR={build_dir}"]
-    if tick_pin:
-        cmd.append("ECCB_FLAGS=-DECCB_TICK_PIN=1")
-    if baud is not None:
-        cmd.append(f"BAUD={baud}")
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    elf = build_dir / "eccbridge.elf"
-    if proc.returncode != 0 or not elf.is_file():
-        raise HarnessBuildError(
-            f"firmware build failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}"
-        )
-    return elf

@@ -54,6 +54,7 @@ from pathlib import Path
 from typing import Any
 
 from eccbridge import protocol as p
+from eccbridge import resources
 from eccbridge.errors import EccbridgeError, UsageError
 
 MAX_SPEED_RAD_S = 40.0
@@ -458,13 +459,23 @@ def parse_inline(text: str) -> Profile:
 
 
 def load(spec: str) -> Profile:
-    """A profile from a TOML file path or an inline spec (anything containing ``=``)."""
+    """A profile from a TOML file path, a bundled example's name (``forth``), or an inline spec
+    (anything containing ``=``). A file of that name wins over the bundled example."""
     path = Path(spec)
-    if spec.endswith(".toml") or (path.exists() and "=" not in spec):
+    if path.exists() and "=" not in spec:
         return load_toml(path)
     if "=" in spec:
         return parse_inline(spec)
-    raise UsageError(f"profile {spec!r}: no such file, and not an inline profile (w0=...)")
+    bundled = resources.profile_path(spec)
+    if bundled is not None:
+        return load_toml(bundled)
+    if spec.endswith(".toml"):
+        return load_toml(path)  # reports the missing file
+    known = ", ".join(resources.profile_names()) or "none installed"
+    raise UsageError(
+        f"profile {spec!r}: no such file, no bundled profile of that name ({known}), "
+        "and not an inline profile (w0=...)"
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,10 +10,8 @@ which run; ``ECCBRIDGE_CONFORMANCE_PORT=/dev/ttyACM0`` adds a real board on that
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -106,24 +104,23 @@ _FIRMWARE_ELF: dict[str, str] = {}
 def firmware_elf() -> str:
     """The Uno firmware ELF for the ``firmware`` backend, built once per process.
 
-    ``ECCBRIDGE_FIRMWARE_ELF`` names a prebuilt one; otherwise ``make -C firmware/arduino`` builds
-    it into a temporary directory. Missing tools (avr-gcc, gcc, libsimavr-dev) skip the tests with
-    the reason, or fail them with ``ECCBRIDGE_REQUIRE_FIRMWARE_TOOLS=1`` (CI).
+    ``ECCBRIDGE_FIRMWARE_ELF`` names a prebuilt one; otherwise :func:`eccbridge.firmware.build`
+    builds it into its cache (keyed by the sources, so never stale). Missing tools (avr-gcc, gcc,
+    libsimavr-dev) skip the tests with the reason, or fail them with
+    ``ECCBRIDGE_REQUIRE_FIRMWARE_TOOLS=1`` (CI).
     """
     if "elf" not in _FIRMWARE_ELF:
-        import tempfile
         from pathlib import Path
 
         import pytest
 
+        from eccbridge import firmware as firmware_tools
         from sim_backend.avr import build
 
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
         from toolcheck import REQUIRE_ENV, tools_required
 
-        missing = build.missing_tools() + [
-            t for t in build.FIRMWARE_TOOLS if shutil.which(t) is None
-        ]
+        missing = build.missing_tools() + firmware_tools.offline_missing()
         if missing:
             reason = "firmware in simavr: missing " + ", ".join(missing)
             if tools_required():
@@ -134,9 +131,8 @@ def firmware_elf() -> str:
         if env:
             _FIRMWARE_ELF["elf"] = env
         else:
-            out = Path(tempfile.mkdtemp(prefix="eccbridge-fw-"))
-            atexit.register(shutil.rmtree, out, ignore_errors=True)
-            _FIRMWARE_ELF["elf"] = str(build.build_firmware(out))
+            # The cached build of the current sources (keyed by their digest), as the CLI's.
+            _FIRMWARE_ELF["elf"] = str(firmware_tools.build("uno", toolchain="offline").elf)
         build.library_path()
     return _FIRMWARE_ELF["elf"]
 

@@ -24,6 +24,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "goto": ("goto", "Drive the body to a target displacement and stop there."),
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
+    "firmware": ("firmware", "Build the Arduino firmware and flash it onto the board."),
 }
 
 
