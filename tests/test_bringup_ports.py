@@ -92,3 +92,24 @@ def test_the_udev_rule_covers_every_id_the_host_marks() -> None:
         assert f'idvendor}}=="{vid:04x}"' in rule
     for vid, pid in discovery.BRIDGE_CHIPS:
         assert f'idvendor}}=="{vid:04x}", attrs{{idproduct}}=="{pid:04x}"' in rule
+
+
+def test_opening_a_port_without_permission_says_what_to_do(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    from eccbridge.rig.ports import open_port
+
+    if os.geteuid() == 0:
+        import serial
+
+        def denied(*args: Any, **kwargs: Any) -> Any:
+            raise serial.SerialException(errno.EACCES, "could not open port: Permission denied")
+
+        monkeypatch.setattr(serial, "Serial", denied)  # root may open anything
+    device = tmp_path / "ttyFAKE"
+    device.write_text("")
+    device.chmod(0)
+    with pytest.raises(RigConnectionError, match="permission denied on .*usermod -aG"):
+        open_port(str(device))

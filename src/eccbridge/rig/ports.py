@@ -105,5 +105,8 @@ def open_port(port: str, baud: int = DEFAULT_BAUD) -> SerialPort:
     except ValueError as exc:
         raise UsageError(f"bad port {port!r}: {exc}") from None
     except (serial.SerialException, OSError) as exc:
-        raise RigConnectionError(f"cannot open {port}: {exc}") from None
+        from eccbridge.rig.discovery import permission_hint
+
+        hint = permission_hint(port, exc)
+        raise RigConnectionError(hint or f"cannot open {port}: {exc}") from None
     return handle
