@@ -111,5 +111,5 @@ def test_opening_a_port_without_permission_says_what_to_do(
     device = tmp_path / "ttyFAKE"
     device.write_text("")
     device.chmod(0)
-    with pytest.raises(RigConnectionError, match="permission denied on .*usermod -aG"):
+    with pytest.raises(RigConnectionError, match=r"permission denied on .*usermod -aG"):
         open_port(str(device))
