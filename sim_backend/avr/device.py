@@ -18,6 +18,7 @@ from pathlib import Path
 from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.body import BodyModel, PlanarModel
+from sim_backend.device.wiring import Wiring
 from sim_backend.model.encoder import Encoder
 
 from .harness import Avr
@@ -52,6 +53,7 @@ class FirmwareDevice:
         model: BodyModel | None = None,
         *,
         tick_s: float = 1.0 / fw.CONTROL_RATE_HZ,
+        wiring: Wiring | None = None,
     ) -> None:
         path = Path(elf)
         if not path.is_file():
@@ -62,6 +64,8 @@ class FirmwareDevice:
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`sim_backend.device.body`)."""
         self.encoder = Encoder(fw.ENCODER_CPR)
+        self.wiring = wiring or Wiring()
+        """Motors and encoders miswired on purpose (:mod:`sim_backend.device.wiring`)."""
         self._tick_s = tick_s
         self._slice = round(tick_s * self.avr.frequency)
         if self._slice <= 0:
@@ -85,7 +89,7 @@ class FirmwareDevice:
     def counts(self) -> tuple[int, int]:
         """Encoder counts of the simulated wheels now (what the firmware has been shown)."""
         phi0, phi1 = self.body.wheel_angles
-        return self.encoder.counts(phi0), self.encoder.counts(phi1)
+        return self.wiring.counts_seen((self.encoder.counts(phi0), self.encoder.counts(phi1)))
 
     def feed(self, data: bytes) -> None:
         """Bytes that reached the UART's pin; the harness clocks them in at the line rate."""
@@ -99,7 +103,7 @@ class FirmwareDevice:
 
     def step(self) -> None:
         """Physics over the slice, its encoder edges, then the AVR to the slice's end."""
-        d0, d1 = self.motor_duty
+        d0, d1 = self.wiring.duties_applied(self.motor_duty)
         self.body.advance(self._tick_s, d0, d1)
         end = (self.ticks + 1) * self._slice
         c0, c1 = self.counts

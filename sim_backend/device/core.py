@@ -21,13 +21,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from eccbridge import protocol as p
 from sim_backend.model.encoder import Encoder
 
 from . import firmware as fw
 from .body import BodyModel, PlanarModel
+from .wiring import Wiring
 
 MCUSR_PORF = 0x01
 MCUSR_EXTRF = 0x02
@@ -52,9 +53,11 @@ class DeviceConfig:
     stalls the main loop so that the 64-byte receive buffer is emptied only that often (the
     overflow fault); ``measure_loop`` reports the Python time of each tick as ``loop_max_us``
     (real-time transports; off in lockstep so that runs are bit-for-bit repeatable);
-    ``boot_cause`` is the MCUSR value reported by ``EVENT(BOOT)``; ``trace`` records every call
-    into the firmware logic with its inputs and outputs (:attr:`VirtualDevice.trace`), which is how
-    the tests replay a session through the C++ firmware and compare.
+    ``wiring`` miswires the motors and encoders on purpose (:mod:`.wiring`, for
+    ``eccbridge check``); ``boot_cause`` is the MCUSR value reported by ``EVENT(BOOT)``;
+    ``trace`` records every call into the firmware logic with its inputs and outputs
+    (:attr:`VirtualDevice.trace`), which is how the tests replay a session through the C++
+    firmware and compare.
     """
 
     baud: int = fw.BAUD
@@ -63,6 +66,7 @@ class DeviceConfig:
     boot_cause: int = MCUSR_PORF
     tx_ring_bytes: int = fw.TX_RING_BYTES
     trace: bool = False
+    wiring: Wiring = field(default_factory=Wiring)
 
 
 class VirtualDevice:
@@ -266,7 +270,8 @@ class VirtualDevice:
         """The encoders: counts of the true wheel angles (what the interrupt decoder holds)."""
         counts = self.encoder.counts
         phi0, phi1 = self.body.wheel_angles
-        return fw.wrap_i32(counts(phi0)), fw.wrap_i32(counts(phi1))
+        c0, c1 = self.config.wiring.counts_seen((counts(phi0), counts(phi1)))
+        return fw.wrap_i32(c0), fw.wrap_i32(c1)
 
     def _motors_apply(self) -> None:
         """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
@@ -303,7 +308,7 @@ class VirtualDevice:
 
     def _physics(self) -> None:
         """The motors at the applied duties (zero-order hold over the tick), then the body."""
-        d0, d1 = self.motor_duty
+        d0, d1 = self.config.wiring.duties_applied(self.motor_duty)
         self.body.advance(self._dt, d0, d1)
 
 

@@ -25,6 +25,7 @@ from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.wiring import Wiring
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
@@ -81,6 +82,7 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "seed": (_int, "0", "seed of the fault generator (runs replay exactly)"),
     "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
     "model": (_model, MODELS[0], "the body's physics: planar (both wheels) or line (1-D, paper)"),
+    "wiring": (str, "none", "miswire on purpose, e.g. swap_ab0,reverse_motor1 (see check)"),
 }
 
 PLANAR_NAMES: tuple[str, ...] = tuple(PLANAR_SPEC)
@@ -109,6 +111,8 @@ class SimOptions:
     faults: FaultConfig = field(default_factory=FaultConfig)
     firmware: str | None = None
     """Path of a firmware ELF: the real sketch in simavr (:mod:`sim_backend.avr`)."""
+    wiring: Wiring = field(default_factory=Wiring)
+    """Motors and encoders miswired on purpose (:mod:`sim_backend.device.wiring`)."""
 
     def __post_init__(self) -> None:
         if self.baud <= 0 or self.baud > 4_000_000:
@@ -123,12 +127,13 @@ class SimOptions:
         if self.firmware is not None:
             from sim_backend.avr.device import FirmwareDevice
 
-            elf, model = self.firmware, self.model
-            return lambda: FirmwareDevice(elf, model)
+            elf, model, wiring = self.firmware, self.model, self.wiring
+            return lambda: FirmwareDevice(elf, model, wiring=wiring)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
             measure_loop=measure_loop,
+            wiring=self.wiring,
         )
         model = self.model
         return lambda: VirtualDevice(model, config)
@@ -196,6 +201,7 @@ def from_items(
         reset_delay_s=value("reset_delay_s", _float, 0.0),
         faults=faults,
         firmware=value("firmware", str, None) or None,
+        wiring=Wiring.parse(value("wiring", str, "")),
     )
 
 

@@ -54,6 +54,13 @@ _VALUE_OPTIONS = (
         "Body physics: planar (both wheels move the body) or line (the paper's 1-D model, "
         "wheel 1 on a fixed axle) [planar].",
     ),
+    (
+        "--wiring",
+        "wiring",
+        "FAULTS",
+        "Miswire on purpose: swap_ab0, dead_b1, motors_swapped, "
+        "reverse_motor0, stall1... comma-separated (what `eccbridge check` finds).",
+    ),
 )
 
 
