@@ -35,15 +35,22 @@ def test_profiles_load_by_name_and_a_file_wins(
 
 def test_the_build_hook_ships_profiles_and_firmware(tmp_path: Path) -> None:
     """setup.py's build_py copies what resources.py looks for into the built package."""
-    subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(tmp_path)],
-                   cwd=ROOT, check=True, capture_output=True)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(tmp_path)],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+    )
     data = tmp_path / "eccbridge" / "_data"
     assert {p.name for p in (data / "profiles").glob("*.toml")} >= {"forth.toml", "rotate.toml"}
     sketch = data / "firmware" / "arduino" / "eccbridge"
     assert (sketch / "eccbridge.ino").is_file() and (sketch.parent / "Makefile").is_file()
     shipped = {p.name for p in sketch.iterdir()}
-    source = {p.name for p in (ROOT / "firmware" / "arduino" / "eccbridge").iterdir()
-              if p.suffix in (".ino", ".cpp", ".h")}  # fmt: skip
+    source = {
+        p.name
+        for p in (ROOT / "firmware" / "arduino" / "eccbridge").iterdir()
+        if p.suffix in (".ino", ".cpp", ".h")
+    }
     assert shipped == source
 
 

@@ -17,8 +17,13 @@ from eccbridge.rig.errors import RigConnectionError
 
 
 def info(device: str, vid: int | None = None, pid: int | None = None, **kw: Any) -> Any:
-    return SimpleNamespace(device=device, vid=vid, pid=pid, serial_number=kw.get("serial"),
-                           description=kw.get("description", "n/a"))  # fmt: skip
+    return SimpleNamespace(
+        device=device,
+        vid=vid,
+        pid=pid,
+        serial_number=kw.get("serial"),
+        description=kw.get("description", "n/a"),
+    )
 
 
 UNO = info("/dev/ttyACM0", 0x2341, 0x0043, serial="85734323", description="Arduino Uno")
@@ -29,8 +34,12 @@ MODEM = info("/dev/ttyACM1", 0x1199, 0x9071, description="Sierra modem")
 
 def test_likely_boards_are_classified_by_their_usb_ids() -> None:
     entries = discovery.list_ports([MODEM, CH340, UNO, BLUETOOTH])
-    assert [e.device for e in entries] == ["/dev/ttyACM0", "/dev/ttyACM1", "/dev/ttyS0",
-                                           "/dev/ttyUSB0"]  # fmt: skip
+    assert [e.device for e in entries] == [
+        "/dev/ttyACM0",
+        "/dev/ttyACM1",
+        "/dev/ttyS0",
+        "/dev/ttyUSB0",
+    ]
     kinds = {e.device: e.board for e in entries}
     assert kinds["/dev/ttyACM0"] == "Arduino"
     assert kinds["/dev/ttyUSB0"].startswith("CH340")
@@ -78,9 +87,13 @@ def test_ports_command_prints_a_header_and_json(monkeypatch: pytest.MonkeyPatch)
     result = CliRunner().invoke(main, ["ports", "--json"])
     doc = json.loads(result.output)
     assert doc["ports"][0] == {
-        "device": "/dev/ttyACM0", "vid_pid": "2341:0043", "serial_number": "85734323",
-        "description": "Arduino Uno", "likely_board": True, "board": "Arduino",
-    }  # fmt: skip
+        "device": "/dev/ttyACM0",
+        "vid_pid": "2341:0043",
+        "serial_number": "85734323",
+        "description": "Arduino Uno",
+        "likely_board": True,
+        "board": "Arduino",
+    }
     assert doc["ports"][1]["likely_board"] is False
 
 

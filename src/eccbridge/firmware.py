@@ -104,8 +104,15 @@ def build(
     out = build_dir or build_dir_for(board, baud, flags)
     chosen = _choose_toolchain(toolchain)
     if chosen == "offline":
-        cmd = ["make", "-C", str(folder), "--no-print-directory", f"BOARD={board}",
-               f"BUILD_DIR={out}", f"SKETCH_DIR={folder / 'eccbridge'}"]  # fmt: skip
+        cmd = [
+            "make",
+            "-C",
+            str(folder),
+            "--no-print-directory",
+            f"BOARD={board}",
+            f"BUILD_DIR={out}",
+            f"SKETCH_DIR={folder / 'eccbridge'}",
+        ]
         if baud is not None:
             cmd.append(f"BAUD={baud}")
         if flags:
@@ -134,15 +141,35 @@ def upload(built: Built, board: str, port: str, *, dry_run: bool = False) -> lis
     """Flash ``built`` onto the board at ``port``; the command that was (or would be) run."""
     board = check_board(board)
     if built.toolchain == "arduino-cli":
-        cmd = ["arduino-cli", "upload", "-p", port, "--fqbn", BOARDS[board], "--input-file",
-               str(built.hex)]  # fmt: skip
+        cmd = [
+            "arduino-cli",
+            "upload",
+            "-p",
+            port,
+            "--fqbn",
+            BOARDS[board],
+            "--input-file",
+            str(built.hex),
+        ]
     else:
         if shutil.which("avrdude") is None and not dry_run:
             raise FirmwareBuildError(
                 "cannot upload: avrdude not found (Debian: apt-get install avrdude)"
             )
-        cmd = ["avrdude", "-p", MCUS[board], "-c", AVRDUDE_PROGRAMMERS[board], "-P", port,
-               "-b", "115200", "-D", "-U", f"flash:w:{built.hex}:i"]  # fmt: skip
+        cmd = [
+            "avrdude",
+            "-p",
+            MCUS[board],
+            "-c",
+            AVRDUDE_PROGRAMMERS[board],
+            "-P",
+            port,
+            "-b",
+            "115200",
+            "-D",
+            "-U",
+            f"flash:w:{built.hex}:i",
+        ]
     if not dry_run:
         _run(cmd, "upload")
     return cmd

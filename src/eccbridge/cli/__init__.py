@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
     "firmware": ("firmware", "Build the Arduino firmware and flash it onto the board."),
+    "check": ("check", "Check a rig's wiring, telemetry and watchdog (bring-up)."),
 }
 
 

@@ -7,18 +7,25 @@ import click
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 
 BOARD_OPTION = click.option(
-    "--board", default="uno", show_default=True, type=click.Choice(["uno", "mega"]),
+    "--board",
+    default="uno",
+    show_default=True,
+    type=click.Choice(["uno", "mega"]),
     help="Which board to build for.",
-)  # fmt: skip
+)
 BAUD_OPTION = click.option(
-    "--baud", type=click.IntRange(min=1200), default=None,
+    "--baud",
+    type=click.IntRange(min=1200),
+    default=None,
     help="Serial rate the firmware is built for (default: config.h's 115200).",
-)  # fmt: skip
+)
 TOOLCHAIN_OPTION = click.option(
-    "--toolchain", default="auto", show_default=True,
+    "--toolchain",
+    default="auto",
+    show_default=True,
     type=click.Choice(["auto", "offline", "arduino-cli"]),
     help="offline: the sketch's Makefile with Debian's Arduino core; or arduino-cli.",
-)  # fmt: skip
+)
 
 
 @click.group()
@@ -30,8 +37,13 @@ def command() -> None:
 @BOARD_OPTION
 @BAUD_OPTION
 @TOOLCHAIN_OPTION
-@click.option("-D", "defines", multiple=True, metavar="NAME[=VALUE]",
-              help="A config.h option, e.g. -D ECCB_ENCODER_CPR=1200 (repeatable).")  # fmt: skip
+@click.option(
+    "-D",
+    "defines",
+    multiple=True,
+    metavar="NAME[=VALUE]",
+    help="A config.h option, e.g. -D ECCB_ENCODER_CPR=1200 (repeatable).",
+)
 @one_line_errors
 def build_command(board: str, baud: int | None, toolchain: str, defines: tuple[str, ...]) -> None:
     """Build the firmware; prints its size and the path of the ELF and HEX."""

@@ -181,6 +181,7 @@ class Rig:
         self._seq = 0
         self._pendings: dict[tuple[int, int], _Pending] = {}
         self._hb: _Pending | None = None
+        self._heartbeats_paused = False
         self._hb_interval_s = 0.1
         self._session = False
         self._booted = False
@@ -687,13 +688,23 @@ class Rig:
             self._pendings.pop((hb.seq, hb.type), None)
             self._cmd_lock.release()
 
+    @contextlib.contextmanager
+    def heartbeats_paused(self) -> Iterator[None]:
+        """Send no heartbeats inside the block, so the device's host watchdog can be seen to act
+        (``eccbridge check``); commands sent meanwhile still feed it."""
+        self._heartbeats_paused = True
+        try:
+            yield
+        finally:
+            self._heartbeats_paused = False
+
     def _heartbeat(self) -> None:
         """Send HEARTBEAT when the link has been quiet for a fifth of the device's watchdog.
 
         It takes the command lock without blocking (stop and wait holds: a command in flight
         feeds the watchdog by itself) and gives it back when the ACK arrives or times out.
         """
-        if not self._session or self._lost is not None:
+        if not self._session or self._lost is not None or self._heartbeats_paused:
             return
         now = self._clock()
         hb = self._hb
