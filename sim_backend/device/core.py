@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from eccbridge import protocol as p
-from sim_backend.model.encoder import Encoder
+from sim_backend.model.encoder import TAU, Encoder
 
 from . import firmware as fw
 from .body import BodyModel, PlanarModel
@@ -43,6 +43,7 @@ CAPABILITIES = (
 """What the virtual board offers: everything but the hardware watchdog (it has no MCU)."""
 
 GROUND_TRUTH_FRAME_BYTES = 60
+_I32_MIN, _I32_MAX = -(2**31), 2**31 - 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,8 +87,13 @@ class VirtualDevice:
         self.control_rate_hz = fw.CONTROL_RATE_HZ
         self._dt = 1.0 / self.control_rate_hz
         self.encoder = Encoder(fw.ENCODER_CPR)
+        self._link_stats = fw.LinkStats(0, 0)
+        self._duty_in = (0.0, 0.0)
+        self._duty_out = (0.0, 0.0)
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`.body`)."""
+        self._miswired = None if cfg.wiring.correct else cfg.wiring
+        """The injected wiring faults, None for a correctly wired rig (the every-tick fast path)."""
         self.motor_duty = (0.0, 0.0)
         """What the H-bridges apply: the PWM-quantised duties, 0 while the ESTOP is latched."""
 
@@ -96,6 +102,7 @@ class VirtualDevice:
         self.tx_backlog: Callable[[], int] = lambda: 0
         """Bytes written earlier and still in the transmit ring (the link sets this)."""
         self.tx_ring_bytes = cfg.tx_ring_bytes
+        self._measure_loop = cfg.measure_loop
         self._decoder = p.StreamDecoder()
         self._unknown_seen = 0
         self._isr_tail = b""
@@ -175,9 +182,13 @@ class VirtualDevice:
     def step(self) -> None:
         """One control tick of ``loop()``, then the physics over the tick."""
         dev = self.fw
-        t0 = time.perf_counter_ns() if self.config.measure_loop else 0
+        measure = self._measure_loop
+        t0 = time.perf_counter_ns() if measure else 0
         t_us = self.t_us
-        link = fw.LinkStats(self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF)
+        link = self._link_stats
+        dropped, overflows = self._decoder.stats.dropped & 0xFFFF, self.rx_overflows & 0xFFFF
+        if link.rx_errors != dropped or link.rx_overflows != overflows:
+            link = self._link_stats = fw.LinkStats(dropped, overflows)
         raw = self._read_raw()
         dev.tick(t_us, raw, link)
         if self.trace is not None:
@@ -187,23 +198,42 @@ class VirtualDevice:
                 fw.bits(w[0].duty_out), fw.bits(w[1].duty_out),
             )  # fmt: skip
         self._motors_apply()
-        if self.config.measure_loop:
+        if measure:
             dev.sched.finish((time.perf_counter_ns() - t0) // 1000)
         if self._rx_drain_ticks and self.ticks % self._rx_drain_ticks == 0 and self._rx_buf:
             data = bytes(self._rx_buf)  # a stalled main loop finally reads its receive ring
             self._rx_buf.clear()
             self._parse(data)
         dev.service_estop(t_us)
-        dev.out.flush_events()
-        self._traced("S", t_us)
-        self._physics()
+        if dev.out.events.ev:
+            dev.out.flush_events()
+        if self.trace is not None:
+            self._traced("S", t_us)
+        d0, d1 = self.motor_duty  # the physics: the applied duties held over the tick
+        if self._miswired is not None:
+            d0, d1 = self._miswired.duties_applied((d0, d1))
+        self.body.advance(self._dt, d0, d1)
         self.ticks += 1
 
     def drain(self) -> bytes:
         """The bytes sent since the last drain."""
+        if not self._tx:
+            return b""
         out = bytes(self._tx)
         self._tx.clear()
         return out
+
+    def fell_behind(self, seconds: float) -> None:
+        """A real-time transport could not run the ticks on time and skipped ``seconds``.
+
+        On the board a tick that starts a period late counts an overrun (``CONTROL_OVERRUN`` in
+        the next telemetry frame, ``overruns`` counted); so does this one, so that a host sees
+        from the device that it falls behind real time.
+        """
+        if seconds > 0.0:
+            sched = self.fw.sched
+            sched.overruns = (sched.overruns + 1) & 0xFFFF
+            sched.overran = True
 
     # ------------------------------------------------------------------ TxPort (the UART ring)
 
@@ -267,11 +297,19 @@ class VirtualDevice:
     # ------------------------------------------------------------------ hardware models
 
     def _read_raw(self) -> tuple[int, int]:
-        """The encoders: counts of the true wheel angles (what the interrupt decoder holds)."""
-        counts = self.encoder.counts
+        """The encoders: counts of the true wheel angles (what the interrupt decoder holds).
+
+        :meth:`Encoder.counts` inlined, in its order of operations (it runs every tick):
+        ``floor(phi / 2pi * cpr)``, wrapped to int32 only when it left the range.
+        """
         phi0, phi1 = self.body.wheel_angles
-        c0, c1 = self.config.wiring.counts_seen((counts(phi0), counts(phi1)))
-        return fw.wrap_i32(c0), fw.wrap_i32(c1)
+        cpr = fw.ENCODER_CPR
+        c0, c1 = math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
+        if self._miswired is not None:
+            c0, c1 = self._miswired.counts_seen((c0, c1))
+        if not (_I32_MIN <= c0 <= _I32_MAX and _I32_MIN <= c1 <= _I32_MAX):
+            return fw.wrap_i32(c0), fw.wrap_i32(c1)
+        return c0, c1
 
     def _motors_apply(self) -> None:
         """``motors_apply``: the 8-bit PWM of each duty with its sign; all off while latched."""
@@ -279,12 +317,11 @@ class VirtualDevice:
             self.motor_duty = (0.0, 0.0)
             return
         w = self.fw.motion.w
-        out = []
-        for i in range(fw.N_WHEELS):
-            d = w[i].duty_out
-            pwm = fw.pwm8(d)
-            out.append(0.0 if pwm == 0 else math.copysign(pwm / 255.0, d))
-        self.motor_duty = (out[0], out[1])
+        d0, d1 = w[0].duty_out, w[1].duty_out
+        if (d0, d1) != self._duty_in:  # the PWM of an unchanged duty is unchanged
+            self._duty_in = (d0, d1)
+            self._duty_out = (_pwm_duty(d0), _pwm_duty(d1))
+        self.motor_duty = self._duty_out
 
     def _after_telemetry(self, t_us: int) -> None:
         """Simulator only: GROUND_TRUTH after each telemetry frame, when asked.
@@ -306,14 +343,25 @@ class VirtualDevice:
             f32(g.phi0_rad), f32(g.phi1_rad), g.contact, 0, 0,
         )  # fmt: skip
 
-    def _physics(self) -> None:
-        """The motors at the applied duties (zero-order hold over the tick), then the body."""
-        d0, d1 = self.config.wiring.duties_applied(self.motor_duty)
-        self.body.advance(self._dt, d0, d1)
+
+def _pwm_duty(d: float) -> float:
+    """What the H-bridge applies for duty ``d``: its 8-bit PWM, with the sign."""
+    pwm = fw.pwm8(d)
+    return 0.0 if pwm == 0 else math.copysign(pwm / 255.0, d)
+
+
+_ESTOP_TYPE = int(p.MsgType.ESTOP)
 
 
 def _is_estop_frame(seg: bytes) -> bool:
-    """``proto_is_estop_frame``: whether the COBS bytes of one frame are a valid ESTOP frame."""
+    """``proto_is_estop_frame``: whether the COBS bytes of one frame are a valid ESTOP frame.
+
+    The raw frame's first byte is its type, which COBS leaves at ``seg[1]`` unless the first
+    code byte is 1 (a zero type): anything else, a HEARTBEAT of the same length for one, is
+    passed over without decoding.
+    """
+    if seg[0] < 2 or seg[1] != _ESTOP_TYPE:
+        return False
     try:
         frame = p.decode(seg)
     except p.FrameError:

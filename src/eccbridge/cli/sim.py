@@ -1,7 +1,9 @@
 """``eccbridge sim``: serve the simulated rig on a pseudo-terminal (and optionally TCP).
 
 The first line on standard output is the device path (flushed at once, so a script can read it
-and open the port); with ``--tcp`` the second is the ``socket://HOST:PORT`` URL. The server runs
+and open the port); with ``--tcp`` the second is the URL to open: ``socket://HOST:PORT`` on
+loopback, ``simtcp://HOST:PORT?token=...`` when a token is needed (beyond loopback, or
+``--token``). One TCP client controls the rig at a time (``docs/simulator.md``). The server runs
 in real time (``--speed`` F times faster) until SIGINT or SIGTERM and then exits 0. Every option
 has the name of the corresponding ``sim://`` URL option (``docs/simulator.md``); bad input of any
 kind is one line ``eccbridge: error: ...`` and exit code 2.
@@ -18,7 +20,12 @@ from typing import Any
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.values import FINITE, PARAM, overrides_of
 from eccbridge.errors import UsageError
+
+
+def _notice(text: str) -> None:
+    click.echo(text, err=True)
 
 
 def _parse_tcp(text: str) -> tuple[str, int]:
@@ -81,11 +88,19 @@ def _options(func: Any) -> Any:
     help="Also serve on TCP (host 127.0.0.1 unless given; port 0 picks one).",
 )
 @click.option(
-    "--mu", type=str, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
+    "--token",
+    default=None,
+    metavar="T",
+    help="TCP clients must give this token (simtcp://HOST:PORT?token=T); one is made up when "
+    "--tcp binds beyond loopback.",
+)
+@click.option(
+    "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
 )
 @click.option(
     "--param",
-    "overrides",
+    "params",
+    type=PARAM,
     multiple=True,
     metavar="NAME=VALUE",
     help="Override one parameter of the --model (repeatable), e.g. --param cy_m=0.01.",
@@ -102,8 +117,9 @@ def _options(func: Any) -> Any:
 @one_line_errors
 def command(
     tcp: str | None,
-    mu: str | None,
-    overrides: tuple[str, ...],
+    token: str | None,
+    mu: float | None,
+    params: tuple[tuple[str, float], ...],
     params_file: Path | None,
     **values: str | None,
 ) -> None:
@@ -116,21 +132,20 @@ def command(
     from sim_backend.transports.server import SimServer
 
     items: list[tuple[str, str]] = [(k, v) for k, v in values.items() if v is not None]
-    for item in overrides:
-        name, sep, text = item.partition("=")
-        name = name.strip()
-        if not sep or not name:
-            raise UsageError(f"expected NAME=VALUE, got {item!r}")
+    for name, _value in params:
         if name not in MODEL_NAMES:
             raise UsageError(f"unknown parameter {name!r} (known: {', '.join(MODEL_NAMES)})")
-        items.append((name, text.strip()))
-    if mu is not None:
-        items.append(("mu", mu))
-    options = from_items(items, allow_lockstep=False, param_file=params_file)
+    options = from_items(
+        items,
+        allow_lockstep=False,
+        param_file=params_file,
+        overrides=overrides_of(params, mu),
+        where="eccbridge sim",
+    )
     address = _parse_tcp(tcp) if tcp is not None else None
 
     try:
-        server = SimServer(options, tcp=address)
+        server = SimServer(options, tcp=address, token=token, on_notice=_notice)
     except OSError as exc:
         raise UsageError(f"cannot serve: {exc.strerror or exc}") from None
     previous: dict[signal.Signals, Any] = {}
@@ -142,9 +157,8 @@ def command(
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, on_signal)
         click.echo(server.path)
-        if server.tcp_address is not None:
-            host, port = server.tcp_address
-            click.echo(f"socket://{host}:{port}")
+        if server.tcp_url is not None:
+            click.echo(server.tcp_url)
         sys.stdout.flush()
         click.echo(
             f"eccbridge sim: serving the simulated rig on {server.path} at {options.baud} baud, "

@@ -9,8 +9,10 @@ corrupt number.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TextIO
 
@@ -29,23 +31,40 @@ def _f(x: float) -> str:
 
 
 class CsvWriter:
-    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns).
+    """A rig listener writing samples to ``path`` (``truth`` adds the ground-truth columns,
+    ``extra_columns`` more columns whose values ``extra(sample)`` gives, e.g. a camera's pose).
 
     A path that cannot be opened is a :class:`UsageError` naming it, for every command alike.
     """
 
-    def __init__(self, path: Path, *, truth: bool = False, flush_s: float = 0.1) -> None:
+    def __init__(
+        self,
+        path: Path,
+        *,
+        truth: bool = False,
+        flush_s: float = 0.1,
+        extra_columns: Sequence[str] = (),
+        extra: Callable[[Sample], Sequence[float]] | None = None,
+    ) -> None:
         self.path = path
         self.truth = truth
+        self.extra = extra if extra_columns else None
         self.flush_s = flush_s
         self.rows = 0
+        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ()) + tuple(extra_columns)
         try:
             self._file: TextIO = path.open("w", encoding="ascii", newline="", buffering=1)
-        except OSError as exc:
+            self._write(",".join(columns) + "\n")
+        except OSError as exc:  # /dev/full, /proc/version: the header is written at once
             raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
-        columns = BASE_COLUMNS + (TRUTH_COLUMNS if truth else ())
-        self._file.write(",".join(columns) + "\n")
         self._last_flush = time.monotonic()
+
+    def _write(self, text: str) -> None:
+        """Write, turning a full or failing file into one clear error (the rig reports it)."""
+        try:
+            self._file.write(text)
+        except OSError as exc:
+            raise UsageError(f"cannot write {self.path}: {exc.strerror or exc}") from None
 
     def __call__(self, sample: Sample) -> None:
         t = sample.telemetry
@@ -57,7 +76,9 @@ class CsvWriter:
         if self.truth:
             g = sample.truth
             row += ",nan,nan,nan" if g is None else f",{_f(g.x_m)},{_f(g.y_m)},{_f(g.theta_rad)}"
-        self._file.write(row + "\n")  # line-buffered: reaches the OS at once
+        if self.extra is not None:
+            row += "".join(f",{_f(v)}" for v in self.extra(sample))
+        self._write(row + "\n")  # line-buffered: reaches the OS at once
         self.rows += 1
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
@@ -67,8 +88,10 @@ class CsvWriter:
     def close(self) -> None:
         """Flush and close (idempotent)."""
         if not self._file.closed:
-            self._file.flush()
-            self._file.close()
+            with contextlib.suppress(OSError):  # already reported by the write that failed
+                self._file.flush()
+            with contextlib.suppress(OSError):
+                self._file.close()
 
     def __enter__(self) -> CsvWriter:
         return self
