@@ -63,7 +63,9 @@ def test_the_simulator_truth_tells_motor_from_encoder_faults() -> None:
     assert motor.fixes == {"motor_polarity0": -1} and encoder.fixes == {"encoder_polarity0": -1}
     crossed = {
         f: next(
-            i for i in _check(f"sim://?lockstep=1&model=line&wiring={f}").items if i.name == "wheel 0 wiring"
+            i
+            for i in _check(f"sim://?lockstep=1&model=line&wiring={f}").items
+            if i.name == "wheel 0 wiring"
         )
         for f in ("motors_swapped", "encoders_swapped")
     }
@@ -95,7 +97,9 @@ def test_the_command_prints_an_item_a_line_and_fails_with_exit_8() -> None:
     assert "FAIL  wheel 1 motor" in bad.stdout
     assert bad.stderr.strip().splitlines()[-1].startswith("eccbridge: error:")
     doc = json.loads(
-        runner.invoke(main, ["check", "sim://?lockstep=1&model=line&wiring=swap_ab0", "--json"]).stdout
+        runner.invoke(
+            main, ["check", "sim://?lockstep=1&model=line&wiring=swap_ab0", "--json"]
+        ).stdout
     )
     assert doc["passed"] is False and doc["fixes"] == {"encoder_polarity0": -1}
     assert any(i["status"] == "fail" and i["name"] == "wheel 0 direction" for i in doc["items"])

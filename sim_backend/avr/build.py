@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import shutil
+import subprocess
 from pathlib import Path
 
 from sim_backend.native import NativeBuildError, build_library, digest

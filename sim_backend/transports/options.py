@@ -30,6 +30,7 @@ from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.eeprom import Eeprom
 from sim_backend.device.wiring import Wiring
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
@@ -86,6 +87,7 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "fault_dir": (_choice, "both", "where corruption and drops apply: both, to_device, to_host"),
     "seed": (_int, "0", "seed of the fault generator (runs replay exactly)"),
     "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
+    "eeprom": (str, "none", "keep the board's EEPROM (its settings) in this file: 1024 raw bytes"),
     "model": (_model, MODELS[0], "the body's physics: planar (both wheels) or line (1-D, paper)"),
     "wiring": (str, "none", "miswire on purpose, e.g. swap_ab0,reverse_motor1 (see check)"),
 }
@@ -118,6 +120,8 @@ class SimOptions:
     """Path of a firmware ELF: the real sketch in simavr (:mod:`sim_backend.avr`)."""
     wiring: Wiring = field(default_factory=Wiring)
     """Motors and encoders miswired on purpose (:mod:`sim_backend.device.wiring`)."""
+    eeprom: str | None = None
+    """File the board's EEPROM is kept in (:mod:`sim_backend.device.eeprom`), else in memory."""
 
     def __post_init__(self) -> None:
         if self.baud <= 0 or self.baud > 4_000_000:
@@ -127,12 +131,13 @@ class SimOptions:
             raise UsageError(f"reset_delay_s must be >= 0, got {self.reset_delay_s}")
 
     def device_factory(self, *, measure_loop: bool = False) -> Callable[[], DeviceCore]:
-        """A function building a fresh device (at boot, or after a reset)."""
+        """A function building a fresh device (at boot, or after a reset) on one EEPROM."""
+        eeprom = Eeprom(self.eeprom)
         if self.firmware is not None:
             from sim_backend.avr.device import FirmwareDevice
 
             elf, model, wiring = self.firmware, self.model, self.wiring
-            return lambda: FirmwareDevice(elf, model, wiring=wiring)
+            return lambda: FirmwareDevice(elf, model, wiring=wiring, eeprom=eeprom)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
@@ -140,7 +145,7 @@ class SimOptions:
             wiring=self.wiring,
         )
         model = self.model
-        return lambda: VirtualDevice(model, config)
+        return lambda: VirtualDevice(model, config, eeprom)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""
@@ -214,6 +219,7 @@ def from_items(
         faults=faults,
         firmware=value("firmware", str, None) or None,
         wiring=Wiring.parse(value("wiring", str, "")),
+        eeprom=value("eeprom", str, None) or None,
     )
 
 
