@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -60,7 +61,11 @@ def test_the_virtual_device(fault: str) -> None:
 def test_the_simulator_truth_tells_motor_from_encoder_faults() -> None:
     motor = _check("sim://?lockstep=1&model=line&wiring=reverse_motor0")
     encoder = _check("sim://?lockstep=1&model=line&wiring=swap_ab0")
-    assert motor.fixes == {"motor_polarity0": -1} and encoder.fixes == {"encoder_polarity0": -1}
+    assert motor.fixes == {"motor0_reverse": 1} and encoder.fixes == {"enc0_reverse": 1}
+    both = _check("sim://?lockstep=1&model=line&wiring=reverse_motor0,swap_ab0")
+    item = next(i for i in both.items if i.name == "wheel 0 direction")
+    assert item.status == "fail" and "both reversed" in item.detail
+    assert both.fixes == {"motor0_reverse": 1, "enc0_reverse": 1}
     crossed = {
         f: next(
             i
@@ -101,5 +106,55 @@ def test_the_command_prints_an_item_a_line_and_fails_with_exit_8() -> None:
             main, ["check", "sim://?lockstep=1&model=line&wiring=swap_ab0", "--json"]
         ).stdout
     )
-    assert doc["passed"] is False and doc["fixes"] == {"encoder_polarity0": -1}
+    assert doc["passed"] is False and doc["fixes"] == {"enc0_reverse": 1} and not doc["written"]
     assert any(i["status"] == "fail" and i["name"] == "wheel 0 direction" for i in doc["items"])
+
+
+def _fix_then_check(url: str) -> tuple[dict[str, Any], str]:
+    """``check --fix --json`` on a rig whose EEPROM is a file, then a plain ``check`` on the same
+    rig booted again from that file: the first run's document and the second run's output."""
+    runner = CliRunner()
+    fixed = runner.invoke(main, ["check", url, "--fix", "--json"])
+    assert fixed.exit_code == 0, fixed.output
+    again = runner.invoke(main, ["check", url])
+    assert again.exit_code == 0, again.output
+    return json.loads(fixed.stdout), again.stdout
+
+
+def test_fix_writes_the_polarities_and_the_rig_then_passes(tmp_path: Path) -> None:
+    """A reversed motor and swapped encoder channels: --fix writes motor0_reverse and
+    enc1_reverse, the check run again passes, and so does a later check of the rebooted rig."""
+    url = f"sim://?lockstep=1&model=line&wiring=reverse_motor0,swap_ab1&eeprom={tmp_path / 'ee'}"
+    doc, again = _fix_then_check(url)
+    assert doc["written"] == {"motor0_reverse": 1, "enc1_reverse": 1}
+    assert doc["passed"] is True and doc["before_fix"] is not None
+    failed_before = {i["name"] for i in doc["before_fix"] if i["status"] == "fail"}
+    assert failed_before == {"wheel 0 direction", "wheel 1 direction"}
+    assert "FAIL" not in again
+    with Rig.open(url) as rig:
+        record = rig.get_settings()
+    assert (record.motor0_reverse, record.enc1_reverse) == (1, 1)
+    assert (record.enc0_reverse, record.motor1_reverse) == (0, 0)
+
+
+def test_fix_on_a_rig_whose_settings_were_wrong_flips_them_back(tmp_path: Path) -> None:
+    """Correct wires but enc0_reverse=1 stored: the fix is enc0_reverse = 0, not 1."""
+    url = f"sim://?lockstep=1&model=line&eeprom={tmp_path / 'ee'}"
+    with Rig.open(url) as rig:
+        rig.update_settings({"enc0_reverse": True})
+    doc, _ = _fix_then_check(url)
+    assert doc["fixes"] == {"enc0_reverse": 0}
+
+
+def test_fix_on_the_firmware_in_simavr(tmp_path: Path) -> None:
+    """Without truth a reversed motor looks like a reversed encoder: the fix flips the encoder,
+    which makes the counts follow the duty (the advice names the motor alternative)."""
+    url = (
+        f"sim://?firmware={firmware_elf()}&lockstep=1&wiring=swap_ab0,reverse_motor1"
+        f"&eeprom={tmp_path / 'ee'}"
+    )
+    doc, again = _fix_then_check(url)
+    assert doc["written"] == {"enc0_reverse": 1, "enc1_reverse": 1}
+    advice = next(i["advice"] for i in doc["before_fix"] if i["name"] == "wheel 1 direction")
+    assert "motor1_reverse = 1" in advice
+    assert "PASS  wheel 1 direction" in again and "FAIL" not in again

@@ -14,6 +14,11 @@ apart what the counts alone cannot (a reversed motor from a reversed encoder, cr
 crossed encoders). Then the telemetry rate is measured and the host watchdog is shown to stop a
 turning wheel. Every item ends as ``pass``, ``fail`` or ``warn`` with what to do about it; the
 polarity fixes it finds can be written to the board's settings (``eccbridge check --fix``).
+
+A fix is the polarity setting (``enc0_reverse`` ... ``motor1_reverse``, docs/protocol.md 3.2)
+flipped from what the board has in force now, so a second ``--fix`` on a fixed rig finds nothing
+and a rig whose settings were wrong (not its wires) is put right the same way. Crossed motors or
+encoders and dead channels have no setting: only rewiring fixes them.
 """
 
 from __future__ import annotations
@@ -32,6 +37,8 @@ OTHER_SHARE = 0.25
 """The undriven wheel may swing along (the body shakes), by at most this share of the driven."""
 RATE_TOLERANCE = 0.15
 """Measured telemetry rate within this share of the granted one."""
+POLARITY_SETTINGS = ("enc0_reverse", "enc1_reverse", "motor0_reverse", "motor1_reverse")
+"""The board settings ``--fix`` may write."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +62,15 @@ class CheckResult:
 
     items: list[Item] = field(default_factory=list)
     fixes: dict[str, int] = field(default_factory=dict)
+    """Setting name -> value that fixes a polarity fault (``{"enc0_reverse": 1}``)."""
+    polarity: dict[str, int] = field(default_factory=dict)
+    """The polarity settings in force during the check (empty without the SETTINGS capability)."""
+
+    def flip(self, name: str) -> str:
+        """Record the fix of polarity setting ``name`` (flipped from the one in force); the
+        ``name = value`` text the advice quotes."""
+        self.fixes[name] = 1 - self.polarity.get(name, 0)
+        return f"{name} = {self.fixes[name]}"
 
     @property
     def passed(self) -> bool:
@@ -119,6 +135,9 @@ def run_check(
         f"{info.board_name} firmware {info.firmware}, protocol {info.reply.protocol_version} "
         f"(schema 0x{info.reply.schema_hash:08X}), {info.counts_per_rev} counts/rev",
     )
+    if info.has(p.Capability.SETTINGS):
+        record = rig.get_settings()
+        result.polarity = {name: int(getattr(record, name)) for name in POLARITY_SETTINGS}
     truth = info.has(p.Capability.GROUND_TRUTH)
     granted = rig.set_telemetry(s.telemetry_hz, ground_truth=truth)
     try:
@@ -206,7 +225,16 @@ def _judge_wheel(result: CheckResult, wheel: int, plus: Drive, minus: Drive) -> 
                 f"{unsure}",
             )
         return
-    if own_p > 0 > own_m:
+    if own_p > 0 > own_m and true_own is not None and true_own < 0:
+        both = f"{result.flip(f'motor{wheel}_reverse')}, {result.flip(f'enc{wheel}_reverse')}"
+        result.add(
+            f"{name} direction",
+            "fail",
+            f"{seen}: the counts follow the duty, but wheel {wheel} turns backwards (phi falls "
+            f"at +duty): motor {wheel} and encoder {wheel} are both reversed",
+            f"swap motor {wheel}'s leads and encoder {wheel}'s A and B, or --fix ({both})",
+        )
+    elif own_p > 0 > own_m:
         result.add(f"{name} direction", "pass", seen)
     elif own_p < 0 < own_m:
         _reversed(result, wheel, seen, true_own)
@@ -232,22 +260,22 @@ def _reversed(result: CheckResult, wheel: int, seen: str, true_own: float | None
     """Counts fall at positive duty: a reversed encoder, or a reversed motor."""
     name = f"wheel {wheel} direction"
     if true_own is not None and true_own < 0:
+        fix = result.flip(f"motor{wheel}_reverse")
         result.add(
             name,
             "fail",
             f"{seen}: motor {wheel} turns backwards (phi falls at +duty)",
-            f"swap motor {wheel}'s leads, or --fix (motor_polarity{wheel} = -1)",
+            f"swap motor {wheel}'s leads, or --fix ({fix})",
         )
-        result.fixes[f"motor_polarity{wheel}"] = -1
         return
-    advice = f"swap its A and B, or --fix (encoder_polarity{wheel} = -1)"
+    advice = f"swap its A and B, or --fix ({result.flip(f'enc{wheel}_reverse')})"
     if true_own is None:
+        motor = f"motor{wheel}_reverse = {1 - result.polarity.get(f'motor{wheel}_reverse', 0)}"
         advice += (
             f"; if instead the wheel itself turns with phi falling at +duty (docs/hardware.md), "
-            f"swap motor {wheel}'s leads (or motor_polarity{wheel} = -1)"
+            f"swap motor {wheel}'s leads (or {motor} and leave the encoder)"
         )
     result.add(name, "fail", f"{seen}: encoder {wheel} counts backwards", advice)
-    result.fixes[f"encoder_polarity{wheel}"] = -1
 
 
 def _crossed(
@@ -338,6 +366,10 @@ def expected_swing_counts(duty: float, m1_a_g_n_m: float, m0_n_m: float, cpr: in
     return math.asin(ratio) / (2 * math.pi) * cpr
 
 
-def apply_fixes(rig: Rig, fixes: dict[str, int]) -> bool:
-    """Write the polarity settings the check found to the board (kept in its EEPROM)."""
-    raise NotImplementedError("settings on the board: pending the settings protocol (16.2)")
+def apply_fixes(rig: Rig, fixes: dict[str, int]) -> p.SetSettings:
+    """Write the polarity settings the check found to the board (in force at once and kept in
+    its EEPROM); the record now in force. Other settings stay as they are."""
+    unknown = set(fixes) - set(POLARITY_SETTINGS)
+    if unknown:
+        raise ValueError(f"not a polarity setting: {', '.join(sorted(unknown))}")
+    return rig.update_settings(fixes)

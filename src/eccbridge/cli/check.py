@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.errors import EccbridgeError
+
+if TYPE_CHECKING:
+    from eccbridge.bringup.check import Item
 
 EXIT_CHECK_FAILED = 8
 """Exit code when the check ran and found a fault (README's exit-code table)."""
@@ -37,7 +41,9 @@ class CheckFailed(EccbridgeError):
     help="Duty of the test drives (low: the eccentrics only swing out).",
 )
 @click.option(
-    "--fix", is_flag=True, help="Write the polarity settings the check finds to the board."
+    "--fix",
+    is_flag=True,
+    help="Write the polarity settings the check finds to the board, then check again.",
 )
 @click.option("--json", "as_json", is_flag=True, help="The items as one JSON document on stdout.")
 @one_line_errors
@@ -50,49 +56,58 @@ def command(
     fix: bool,
     as_json: bool,
 ) -> None:
-    """A line per item: PASS, WARN or FAIL, what was seen and what to do; exit 8 on a FAIL."""
+    """A line per item: PASS, WARN or FAIL, what was seen and what to do; exit 8 on a FAIL.
+
+    With ``--fix``, the polarity settings found are written to the board and the check runs
+    again on the fixed rig: its verdict is the command's.
+    """
     from eccbridge.bringup.check import CheckSettings, apply_fixes, run_check
 
+    settings = CheckSettings(duty=duty)
+    progress = None if as_json else lambda m: click.echo(f"... {m}", err=True)
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
-        result = run_check(
-            rig,
-            CheckSettings(duty=duty),
-            progress=None if as_json else lambda m: click.echo(f"... {m}", err=True),
-        )
-        fixed = False
+        result = run_check(rig, settings, progress)
+        first, written = result, {}
         if fix and result.fixes:
-            fixed = apply_fixes(rig, result.fixes)
+            apply_fixes(rig, result.fixes)
+            written = dict(result.fixes)
+            if progress is not None:
+                progress(f"wrote {_assignments(written)}; checking again")
+            result = run_check(rig, settings, progress)
     if as_json:
         click.echo(
             json.dumps(
                 {
                     "port": port,
                     "passed": result.passed,
-                    "fixes": result.fixes,
-                    "fixed": fixed,
-                    "items": [
-                        {"name": i.name, "status": i.status, "detail": i.detail, "advice": i.advice}
-                        for i in result.items
-                    ],
+                    "fixes": first.fixes,
+                    "written": written,
+                    "items": [_item_doc(i) for i in result.items],
+                    "before_fix": [_item_doc(i) for i in first.items] if written else None,
                 },
                 indent=2,
             )
         )
     else:
+        if written:
+            for item in first.items:
+                if item.status == "fail":
+                    click.echo(item.line())
+            click.echo(f"wrote {_assignments(written)} to the board; the check again:")
         for item in result.items:
             click.echo(item.line())
         if result.fixes:
-            settings = " ".join(f"{k}={v}" for k, v in result.fixes.items())
             click.echo(
-                f"{'wrote' if fixed else 'fix with --fix, or `eccbridge config PORT set'} "
-                f"{settings}{'' if fixed else '`'}"
+                f"fix with --fix, or `eccbridge config {port} set {_assignments(result.fixes)}`"
             )
-    if not result.passed and not (fixed and _only_polarity_failed(result)):
+    if not result.passed:
         raise CheckFailed(f"{port}: the check found faults (see the FAIL lines)")
 
 
-def _only_polarity_failed(result: object) -> bool:
-    from eccbridge.bringup.check import CheckResult
+def _assignments(settings: dict[str, int]) -> str:
+    """``enc0_reverse=1 motor1_reverse=0``: as ``eccbridge config PORT set`` takes them."""
+    return " ".join(f"{k}={v}" for k, v in settings.items())
 
-    assert isinstance(result, CheckResult)
-    return all(i.status != "fail" or "direction" in i.name for i in result.items)
+
+def _item_doc(item: Item) -> dict[str, str]:
+    return {"name": item.name, "status": item.status, "detail": item.detail, "advice": item.advice}
