@@ -27,6 +27,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
     "firmware": ("firmware", "Build the Arduino firmware and flash it onto the board."),
     "check": ("check", "Check a rig's wiring, telemetry and watchdog (bring-up)."),
+    "tune": ("tune", "Tune one wheel's speed loop from step tests; keep the gains if better."),
     "track": ("track", "Track the rig's markers in a video; calibrate; print markers; film a sim."),
 }
 
