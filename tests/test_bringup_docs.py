@@ -33,6 +33,7 @@ def test_every_signal_pin_of_the_pin_map_is_in_each_diagram() -> None:
     for board in w.BOARDS:
         pins = w.read_pins(board)
         assert pins["ENC0_A"] == 2 and pins["PWM0"] == 5  # the parser reads the real map
+        assert pins["SYNC_LED"] == w.FIRST_ANALOG[board]  # "A0" in the map
         for driver in w.DRIVERS:
             svg = w.diagram(board, driver)
             for name, number in pins.items():

@@ -67,6 +67,23 @@ def test_the_environment_names_the_port_when_none_is_given(monkeypatch: pytest.M
     assert discovery.resolve_port(None, [CH340]) == "/dev/ttyUSB0"
 
 
+def test_rig_commands_take_the_port_from_the_environment_or_auto(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from serial.tools import list_ports
+
+    runner = CliRunner()
+    monkeypatch.setenv(discovery.PORT_ENV, "sim://?lockstep=1")
+    out = runner.invoke(main, ["info"])
+    assert out.exit_code == 0 and "port: sim://?lockstep=1" in out.stdout, out.output
+    monkeypatch.delenv(discovery.PORT_ENV)
+    monkeypatch.setattr(list_ports, "comports", lambda: [BLUETOOTH])
+    for args in (["stop"], ["check", "auto"], ["run", "--profile", "forth"]):
+        out = runner.invoke(main, args)
+        assert out.exit_code == 3, (args, out.output)
+        assert "--port auto: no board found" in out.stderr and "/dev/ttyS0" in out.stderr
+
+
 def test_permission_denied_says_what_to_do(tmp_path: Any) -> None:
     exc = OSError(errno.EACCES, "Permission denied")
     hint = discovery.permission_hint(str(tmp_path), exc)

@@ -19,6 +19,8 @@ from xml.sax.saxutils import escape
 ROOT = Path(__file__).resolve().parents[1]
 CPU_MAP = ROOT / "firmware" / "arduino" / "eccbridge" / "cpu_map.h"
 OUT_DIR = ROOT / "docs" / "img"
+FIRST_ANALOG = {"uno": 14, "mega": 54}
+"""The pin number of A0."""
 BOARDS = {
     "uno": ("Arduino Uno", "__AVR_ATmega328P__"),
     "mega": ("Arduino Mega 2560", "__AVR_ATmega2560__"),
@@ -57,15 +59,16 @@ def read_pins(board: str) -> dict[str, int]:
         if re.match(r"#(else|endif)", line) and block != "common":
             block = "common" if line.startswith("#endif") else None
             continue
-        m = re.match(r"#define\s+PIN_(\w+)\s+(\d+)\b", line)
+        m = re.match(r"#define\s+PIN_(\w+)\s+(A?)(\d+)\b", line)
         if m and block is not None:
-            pins[m.group(1)] = int(m.group(2))
+            analog = FIRST_ANALOG[board] if m.group(2) else 0  # A0 is pin 14 on the Uno
+            pins[m.group(1)] = analog + int(m.group(3))
     return pins
 
 
 def pin_label(board: str, number: int) -> str:
     """Arduino's name of a pin (D5, or A0 for the analogue pins used as digital)."""
-    first_analog = 14 if board == "uno" else 54
+    first_analog = FIRST_ANALOG[board]
     return f"A{number - first_analog}" if number >= first_analog else f"D{number}"
 
 

@@ -8,7 +8,13 @@ from typing import TYPE_CHECKING
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import (
+    PORT_HELP,
+    baud_option,
+    connect_options,
+    open_rig,
+    port_argument,
+)
 from eccbridge.errors import EccbridgeError
 
 if TYPE_CHECKING:
@@ -30,7 +36,7 @@ class CheckFailed(EccbridgeError):
     "then check the telemetry rate and the host watchdog. Run it with the rig lifted the first "
     f"time. PORT: {PORT_HELP}",
 )
-@click.argument("port")
+@port_argument
 @baud_option
 @connect_options
 @click.option(
@@ -48,7 +54,7 @@ class CheckFailed(EccbridgeError):
 @click.option("--json", "as_json", is_flag=True, help="The items as one JSON document on stdout.")
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -66,6 +72,7 @@ def command(
     settings = CheckSettings(duty=duty)
     progress = None if as_json else lambda m: click.echo(f"... {m}", err=True)
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
+        port = rig.port_name
         result = run_check(rig, settings, progress)
         first, written = result, {}
         if fix and result.fixes:

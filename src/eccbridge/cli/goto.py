@@ -17,7 +17,7 @@ from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.control import GotoResult, GotoSettings, LoopStats, Tick, goto, require_pose_source
 from eccbridge.control.goto import GotoController
 from eccbridge.errors import UsageError
@@ -55,7 +55,7 @@ def summary_lines(
     f"and stop within a tolerance; needs a position source (the simulated rig's ground truth). "
     f"PORT: {PORT_HELP}",
 )
-@click.option("--port", required=True, help="The rig: device path or URL.")
+@port_option
 @click.option("--target", "target_m", type=float, required=True,
               help="Target displacement in metres (negative: towards -x).")  # fmt: skip
 @click.option("--tolerance", "tolerance_m", type=float, default=0.005, show_default=True,
@@ -77,7 +77,7 @@ def summary_lines(
 @connect_options
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     target_m: float,
     tolerance_m: float,
     timeout_s: float,

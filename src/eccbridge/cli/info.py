@@ -5,18 +5,26 @@ from __future__ import annotations
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import (
+    PORT_HELP,
+    baud_option,
+    connect_options,
+    open_rig,
+    port_argument,
+)
 
 
 @click.command(
     cls=OneLineCommand,
     help=f"Handshake with the rig on PORT and print its identity. PORT: {PORT_HELP}",
 )
-@click.argument("port")
+@port_argument
 @baud_option
 @connect_options
 @one_line_errors
-def command(port: str, baud: int, connect_timeout_s: float, reset_wait_s: float | None) -> None:
+def command(
+    port: str | None, baud: int, connect_timeout_s: float, reset_wait_s: float | None
+) -> None:
     """Print ``key: value`` lines of the HELLO_REPLY; the wheels are left as they were."""
     with open_rig(port, baud, connect_timeout_s, reset_wait_s, stop_on_open=False) as rig:
         assert rig.info is not None

@@ -14,7 +14,20 @@ _COMMAND_TIMEOUT = "eccbridge.command_timeout_s"
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-PORT_HELP = "Device path (/dev/ttyACM0) or pyserial URL (sim://?mu=0.3, socket://HOST:PORT)."
+PORT_HELP = (
+    "Device path (/dev/ttyACM0), pyserial URL (sim://?mu=0.3, socket://HOST:PORT) or auto (the "
+    "one board plugged in); default: $ECCBRIDGE_PORT, else auto."
+)
+
+
+def port_argument(func: F) -> F:
+    """``PORT``, optional: :func:`open_rig` resolves a missing one and ``auto``."""
+    return click.argument("port", required=False, default=None)(func)
+
+
+def port_option(func: F) -> F:
+    """``--port``, optional in the same way (``run``, ``goto``)."""
+    return click.option("--port", default=None, help=f"The rig. {PORT_HELP}")(func)
 
 
 def baud_option(func: F) -> F:
@@ -53,13 +66,18 @@ def connect_options(func: F) -> F:
 
 
 def open_rig(
-    port: str,
+    port: str | None,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
     **kwargs: Any,
 ) -> Rig:
-    """Open the rig with the command line's settings (``--command-timeout`` included)."""
+    """Open the rig with the command line's settings (``--command-timeout`` included); no
+    port or ``auto`` is $ECCBRIDGE_PORT or the one board plugged in
+    (:func:`eccbridge.rig.discovery.resolve_port`)."""
+    from eccbridge.rig.discovery import resolve_port
+
+    port = resolve_port(port)
     ctx = click.get_current_context(silent=True)
     if ctx is not None and ctx.meta.get(_COMMAND_TIMEOUT) is not None:
         kwargs.setdefault("command_timeout_s", ctx.meta[_COMMAND_TIMEOUT])

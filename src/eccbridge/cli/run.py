@@ -25,7 +25,7 @@ from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.poseopts import open_pose, pose_options
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.errors import EccbridgeError
 from eccbridge.recording import CsvWriter
@@ -110,7 +110,7 @@ class RunSummary:
 
 
 @click.command(cls=OneLineCommand, help=f"Run a wheel-speed profile on the rig. PORT: {PORT_HELP}")
-@click.option("--port", required=True, help="The rig: device path or URL.")
+@port_option
 @click.option(
     "--profile",
     "profile_spec",
@@ -134,7 +134,7 @@ class RunSummary:
 @connect_options
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     profile_spec: str,
     duration_s: float | None,
     csv_path: Path | None,
@@ -179,7 +179,7 @@ def command(
             rig.set_telemetry(rate_hz, ground_truth=truth)
             progress: ProgressBar[int] = click.progressbar(
                 length=1000,
-                label=f"{profile.name} on {port}",
+                label=f"{profile.name} on {rig.port_name}",
                 file=sys.stderr,
                 show_eta=True,
                 hidden=no_progress,

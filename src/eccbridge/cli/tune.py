@@ -10,7 +10,13 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import (
+    PORT_HELP,
+    baud_option,
+    connect_options,
+    open_rig,
+    port_argument,
+)
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.errors import UsageError
 
@@ -38,7 +44,7 @@ def _duties(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[fl
     "settings only if their step is better. Lift the rig (or its body) first: one wheel runs "
     f"alone near full duty. PORT: {PORT_HELP}",
 )
-@click.argument("port")
+@port_argument
 @click.option("--wheel", type=click.IntRange(0, 1), required=True, help="The wheel to tune.")
 @click.option(
     "--duties", default="1.0,0.9", show_default=True, callback=_duties, metavar="A,B",
@@ -68,7 +74,7 @@ def _duties(_ctx: click.Context, _param: click.Parameter, text: str) -> tuple[fl
 @connect_options
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     wheel: int,
     duties: tuple[float, float],
     hold_s: float,
@@ -91,6 +97,7 @@ def command(
     settings = TuneSettings(duties, hold_s, step_hold_s, lam_s)
     progress = None if as_json else lambda m: click.echo(f"... {m}", err=True)
     with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
+        port = rig.port_name
         rig.set_telemetry(TELEMETRY_HZ)
         logger = start_recording(rig, save_path, viewer, {"command": f"tune --wheel {wheel}"})
         try:
