@@ -58,3 +58,28 @@ def test_hardware_doc_shows_every_diagram() -> None:
     doc = (ROOT / "docs" / "hardware.md").read_text(encoding="utf-8")
     for path in wiring().outputs():
         assert f"img/{path.name}" in doc
+
+
+def test_bringup_doc_and_readme_cover_the_commands_items_and_exit_code() -> None:
+    import re
+
+    from eccbridge.bringup import check
+    from eccbridge.cli import SUBCOMMANDS
+
+    doc = (ROOT / "docs" / "bringup.md").read_text(encoding="utf-8")
+    source = Path(check.__file__).read_text(encoding="utf-8")
+    items = set(re.findall(r'f"\{name\} (\w+)"', source)) | set(
+        re.findall(r'f"wheel \{wheel\} (\w+)"', source)
+    )
+    assert items >= {"direction", "isolation", "wiring", "encoder", "motor"}
+    for item in items:
+        assert f"`wheel N {item}`" in doc, item
+    for item in ("handshake", "telemetry", "watchdog"):
+        assert f"| `{item}` |" in doc
+    for setting in check.POLARITY_SETTINGS:
+        assert setting in doc
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for command in ("ports", "firmware", "check", "tune"):
+        assert command in SUBCOMMANDS and f"| `eccbridge {command} " in readme, command
+    assert "| 8 | the rig failed a bring-up test" in readme
+    assert "docs/bringup.md" in readme
