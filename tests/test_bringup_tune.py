@@ -102,3 +102,17 @@ def test_a_wheel_that_does_not_turn_is_a_rig_fault_exit_8() -> None:
     )
     assert out.exit_code == 8, out.output
     assert out.stderr.strip().splitlines()[-1].startswith("eccbridge: error: wheel 1 does not turn")
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--duties", "1,x"], "two duties A,B"),
+        (["--duties", "1,-0.9"], "same sign"),
+        (["--svg", "/nonexistent/dir/t.svg"], "--svg: no directory"),
+    ],
+)
+def test_bad_options_are_one_line_and_exit_2(args: list[str], words: str) -> None:
+    out = CliRunner().invoke(main, ["tune", "sim://?lockstep=1&model=line", "--wheel", "0", *args])
+    assert out.exit_code == 2, out.output
+    assert words in out.stderr and len(out.stderr.strip().splitlines()) == 1

@@ -147,10 +147,10 @@ def command(
     click.echo(f"step {b.start_rad_s:.2f} -> {b.target_rad_s:.2f} rad/s (revolution-averaged):")
     click.echo(f"  in force  {result.before.text()}: {b.text()}")
     click.echo(f"  tuned     {result.tuned.text()}: {t.text()}")
-    for name, m in (("in force", b), ("tuned", t)):
+    for name, m in (("the gains in force", b), ("the tuned gains", t)):
         if m.saturated_share > 0.05:
             click.echo(
-                f"note: with the gains {name} the duty was at its limit {m.saturated_share:.0%} "
+                f"note: with {name} the duty was at its limit {m.saturated_share:.0%} "
                 "of the step: the loop asked for more than full duty (kp against gravity's swing "
                 "on every revolution, or more speed than the motor gives)"
             )
