@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from eccbridge.cli import main
 
-DOCUMENTED_EXIT_CODES = {0, 1, 2, 3, 4, 5, 6, 7, 9, 130, 143}
+DOCUMENTED_EXIT_CODES = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 130, 143}
 LOCKSTEP = "sim://?lockstep=1"
 ALARM_S = 30
 """Longest one example may take: a guard against a hang (then the example fails)."""

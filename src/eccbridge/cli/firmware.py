@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import click
 
-from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.common import OneLineCommand, fail, one_line_errors
+from eccbridge.errors import UsageError
 
 BOARD_OPTION = click.option(
     "--board",
@@ -28,7 +29,21 @@ TOOLCHAIN_OPTION = click.option(
 )
 
 
-@click.group()
+class OneLineGroup(OneLineCommand, click.Group):
+    """A group whose bad options and unknown subcommands are one line and exit 2, as a
+    :class:`OneLineCommand`'s are."""
+
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
+        try:
+            return super().resolve_command(ctx, args)
+        except click.UsageError as exc:
+            fail(exc.format_message().replace("\n", " "), UsageError.exit_code)
+            raise AssertionError("unreachable") from None
+
+
+@click.group(cls=OneLineGroup)
 def command() -> None:
     """Build the Arduino firmware and flash it onto the board."""
 
