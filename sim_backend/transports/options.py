@@ -29,8 +29,9 @@ from eccbridge.errors import UsageError
 from sim_backend.device import firmware as fw
 from sim_backend.device.axle import AxleParams
 from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
-from sim_backend.device.core import DeviceConfig, VirtualDevice
+from sim_backend.device.core import DeviceConfig
 from sim_backend.device.eeprom import Eeprom
+from sim_backend.device.native_device import native_wanted, virtual_device
 from sim_backend.device.wiring import Wiring
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
@@ -144,8 +145,8 @@ class SimOptions:
             measure_loop=measure_loop,
             wiring=self.wiring,
         )
-        model = self.model
-        return lambda: VirtualDevice(model, config, eeprom)
+        model, native = self.model, native_wanted()  # one choice for every boot of the port
+        return lambda: virtual_device(model, config, native, eeprom)
 
     def build_link(self, *, measure_loop: bool = False) -> SimLink:
         """The device with its line, faults and reset delay, at link time 0."""
