@@ -166,9 +166,10 @@ def virtual_device(
     eeprom: Eeprom | None = None,
 ) -> VirtualDevice | NativeDevice:
     """A virtual device on ``eeprom``: the native one where it builds and ``native`` asks for it,
-    else (or traced) the Python port."""
+    else (or traced, or miswired on purpose: :mod:`.wiring` lives in the Python port) the
+    Python port."""
     cfg = config or DeviceConfig()
-    lib = library() if native and not cfg.trace else None
+    lib = library() if native and not cfg.trace and cfg.wiring.correct else None
     if lib is None:
         return VirtualDevice(model, cfg, eeprom)
     return NativeDevice(model, cfg, lib, eeprom)

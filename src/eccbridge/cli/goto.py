@@ -16,7 +16,7 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.rerunopts import rerun_options
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.cli.steeropts import (
     Session,
     finish,
@@ -33,6 +33,7 @@ from eccbridge.control import GotoResult, GotoSettings, Tick, goto
 from eccbridge.control.goto import GotoController
 from eccbridge.control.planar import PoseResult, check_target, goto_pose
 from eccbridge.errors import UsageError
+from eccbridge.rig.discovery import resolve_port
 
 LINE_TOLERANCE_M = 0.005
 PLANAR_TOLERANCE_M = 0.01
@@ -77,7 +78,7 @@ def pose_summary_lines(result: PoseResult, run: Session) -> list[str]:
     "position source (--pose: the simulated rig's ground truth, a camera, UDP). "
     f"PORT: {PORT_HELP}",
 )
-@click.option("--port", required=True, help="The rig: device path or URL.")
+@port_option
 @click.option(
     "--target",
     "target_m",
@@ -132,7 +133,7 @@ def pose_summary_lines(result: PoseResult, run: Session) -> list[str]:
 @connect_options
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     target_m: float | None,
     x_m: float | None,
     y_m: float | None,
@@ -173,6 +174,7 @@ def command(
         )
         heading = None if heading_deg is None else math.radians(heading_deg)
         check_target(x_m, y_m, heading)  # before the table is built and the port opened
+        port = resolve_port(port)  # the table is the port's model: know which port first
         table = motion_table(port, table_path, model_params)
         what = f"goto ({x_m:+.4f}, {y_m:+.4f})"
         with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
