@@ -96,3 +96,21 @@ def test_run_with_a_camera_lists_the_pose_sources_summary(tmp_path: Path) -> Non
     summary = doc["pose_summary"]
     assert isinstance(summary, list) and len(summary) == 2, summary
     assert summary[0].startswith("camera:sim: ") and summary[1].startswith("sync output: ")
+
+
+def test_goto_in_the_plane_and_follow(tmp_path: Path) -> None:
+    from eccbridge.studies.motion_table import build_motion_table
+    from sim_backend.model.planar_params import PlanarParams
+
+    table = tmp_path / "table.toml"
+    table.write_text(build_motion_table(PlanarParams(mu=0.35)).to_toml())
+    doc = document("goto", SIM, "--x", "0.05", "--y", "0.0", "--motion-table", str(table),
+                   "--no-progress")  # fmt: skip
+    assert doc["command"] == "goto" and doc["target"]["x_m"] == 0.05
+    assert doc["error_m"] <= 0.01 and doc["steps"] >= 1 and doc["loop"]["ticks"] > 0
+    assert "ended" not in doc and doc["pose"]
+    path = tmp_path / "l.toml"
+    path.write_text("[[waypoint]]\nx_m = 0\ny_m = 0\n[[waypoint]]\nx_m = 0.05\ny_m = 0\n")
+    doc = document("follow", str(path), "--port", SIM, "--no-progress")
+    assert doc["command"] == "follow" and doc["path"]["waypoints"] == 2
+    assert doc["error_m"] <= 0.01 and set(doc["cross_track_m"]) == {"rms", "max"}

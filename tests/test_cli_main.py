@@ -74,9 +74,9 @@ def test_unknown_command_from_a_real_process() -> None:
 
 def _log_probe(*args: str) -> str:
     """Run ``ports`` with -v/-q and a warning/info/debug logged by the library meanwhile."""
-    import eccbridge.cli.ports as ports
+    from serial.tools import list_ports
 
-    original = ports.list_ports.comports
+    original = list_ports.comports
 
     def noisy() -> list[object]:
         log = logging.getLogger("eccbridge.test")
@@ -86,11 +86,11 @@ def _log_probe(*args: str) -> str:
         logging.getLogger("sim_backend.test").warning("probe sim warning")
         return []
 
-    ports.list_ports.comports = noisy  # type: ignore[assignment]
+    list_ports.comports = noisy
     try:
         code, _, err = invoke(*args)
     finally:
-        ports.list_ports.comports = original  # type: ignore[assignment]
+        list_ports.comports = original
     assert code == 0, err
     return err
 

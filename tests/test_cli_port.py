@@ -34,11 +34,17 @@ def test_both_forms_work(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(RIG_COMMANDS))
-def test_missing_or_twice_is_one_line(name: str) -> None:
+def test_missing_or_twice_is_one_line(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     extra = RIG_COMMANDS[name]
+    from serial.tools import list_ports
+
+    monkeypatch.setattr(list_ports, "comports", lambda: [])  # no board plugged in
+    code, _, err = invoke(name, *extra)  # neither form: ECCBRIDGE_PORT, else the one board
+    assert code == 3 and err.count("\n") == 1
+    assert err.startswith("eccbridge: error: --port auto: no board found"), err
+    monkeypatch.setenv("ECCBRIDGE_PORT", SIM)
     code, _, err = invoke(name, *extra)
-    assert code == 2 and err.count("\n") == 1
-    assert err.startswith("eccbridge: error: no port given")
+    assert code == 0, err
     code, _, err = invoke(name, SIM, "--port", "sim://?lockstep=1&mu=0.5", *extra)
     assert code == 2 and err.count("\n") == 1 and "the port twice" in err
     code, _, err = invoke(name, SIM, "--port", SIM, *extra)  # the same port twice is fine

@@ -22,7 +22,7 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from eccbridge import protocol as p
 from sim_backend.model.encoder import TAU, Encoder
@@ -33,6 +33,7 @@ from .eeprom import Eeprom
 from .firmware.encoders import Encoders
 from .firmware.motors import motor_duty
 from .firmware.storage import storage_read, storage_service
+from .wiring import Wiring
 
 MCUSR_PORF = 0x01
 MCUSR_EXTRF = 0x02
@@ -61,9 +62,11 @@ class DeviceConfig:
     stalls the main loop so that the 64-byte receive buffer is emptied only that often (the
     overflow fault); ``measure_loop`` reports the Python time of each tick as ``loop_max_us``
     (real-time transports; off in lockstep so that runs are bit-for-bit repeatable);
-    ``boot_cause`` is the MCUSR value reported by ``EVENT(BOOT)``; ``trace`` records every call
-    into the firmware logic with its inputs and outputs (:attr:`VirtualDevice.trace`), which is how
-    the tests replay a session through the C++ firmware and compare.
+    ``wiring`` miswires the motors and encoders on purpose (:mod:`.wiring`, for
+    ``eccbridge check``); ``boot_cause`` is the MCUSR value reported by ``EVENT(BOOT)``;
+    ``trace`` records every call into the firmware logic with its inputs and outputs
+    (:attr:`VirtualDevice.trace`), which is how the tests replay a session through the C++
+    firmware and compare.
     """
 
     baud: int = fw.BAUD
@@ -72,6 +75,7 @@ class DeviceConfig:
     boot_cause: int = MCUSR_PORF
     tx_ring_bytes: int = fw.TX_RING_BYTES
     trace: bool = False
+    wiring: Wiring = field(default_factory=Wiring)
 
 
 class VirtualDevice:
@@ -104,6 +108,8 @@ class VirtualDevice:
         self._duty_out = (0.0, 0.0)
         self.body = self.model.build()
         """The physics of the body and both wheels (:mod:`.body`)."""
+        self._miswired = None if cfg.wiring.correct else cfg.wiring
+        """The injected wiring faults, None for a correctly wired rig (the every-tick fast path)."""
         self.motor_duty = (0.0, 0.0)
         """What the H-bridges apply: the PWM-quantised duties, 0 while the ESTOP is latched."""
         self.sync_led = False
@@ -138,7 +144,7 @@ class VirtualDevice:
         self._op_out = bytearray()
 
         # setup(): encoders read (no polarity yet), the EEPROM read, device_init, EVENT(BOOT).
-        self._encoders = Encoders(self._wiring())
+        self._encoders = Encoders(self._encoder_counts())
         self._polarity_known = False
         image = storage_read(self.eeprom)
         self.fw = fw.Device(
@@ -234,6 +240,8 @@ class VirtualDevice:
         if self.trace is not None:
             self._traced("S", t_us, int(ready), *(written or (-1, -1)))
         d0, d1 = self.motor_duty  # the physics: the applied duties held over the tick
+        if self._miswired is not None:
+            d0, d1 = self._miswired.duties_applied((d0, d1))
         self.body.advance(self._dt, d0, d1)
         self.ticks += 1
 
@@ -342,7 +350,7 @@ class VirtualDevice:
 
     # ------------------------------------------------------------------ hardware models
 
-    def _wiring(self) -> tuple[int, int]:
+    def _encoder_counts(self) -> tuple[int, int]:
         """The encoders' counts of the true wheel angles (what the interrupt decoder holds).
 
         :meth:`Encoder.counts` inlined, in its order of operations (it runs every tick):
@@ -350,13 +358,16 @@ class VirtualDevice:
         """
         phi0, phi1 = self.body.wheel_angles
         cpr = fw.ENCODER_CPR
-        return math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
+        c0, c1 = math.floor(phi0 / TAU * cpr), math.floor(phi1 / TAU * cpr)
+        if self._miswired is not None:
+            return self._miswired.counts_seen((c0, c1))
+        return c0, c1
 
     def _read_raw(self) -> tuple[int, int]:
         """``encoders_read``: the raw counts, with the settings' polarity once the device has
         read its settings (setup() reads the encoders once before)."""
         reverse = self.fw.enc_reverse if self._polarity_known else (False, False)
-        return self._encoders.read(self._wiring(), reverse)
+        return self._encoders.read(self._encoder_counts(), reverse)
 
     def _write_sync_led(self) -> None:
         """The sketch's first act in a tick: the sync output's level to its pin (an LED)."""

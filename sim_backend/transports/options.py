@@ -32,6 +32,7 @@ from sim_backend.device.body import MODELS, BodyModel, LineModel, PlanarModel
 from sim_backend.device.core import DeviceConfig
 from sim_backend.device.eeprom import Eeprom
 from sim_backend.device.native_device import native_wanted, virtual_device
+from sim_backend.device.wiring import Wiring
 from sim_backend.faults import FAULT_DIRECTIONS, FaultConfig
 from sim_backend.model.params import Overrides, Params, read_toml_values
 from sim_backend.model.planar_params import PLANAR_SPEC, PlanarParams
@@ -89,6 +90,7 @@ OPTIONS: dict[str, tuple[Callable[[str], object], str, str]] = {
     "firmware": (str, "none", "run this firmware ELF in simavr instead of the virtual device"),
     "eeprom": (str, "none", "keep the board's EEPROM (its settings) in this file: 1024 raw bytes"),
     "model": (_model, MODELS[0], "the body's physics: planar (both wheels) or line (1-D, paper)"),
+    "wiring": (str, "none", "miswire on purpose, e.g. swap_ab0,reverse_motor1 (see check)"),
 }
 
 PLANAR_NAMES: tuple[str, ...] = tuple(PLANAR_SPEC)
@@ -117,6 +119,8 @@ class SimOptions:
     faults: FaultConfig = field(default_factory=FaultConfig)
     firmware: str | None = None
     """Path of a firmware ELF: the real sketch in simavr (:mod:`sim_backend.avr`)."""
+    wiring: Wiring = field(default_factory=Wiring)
+    """Motors and encoders miswired on purpose (:mod:`sim_backend.device.wiring`)."""
     eeprom: str | None = None
     """File the board's EEPROM is kept in (:mod:`sim_backend.device.eeprom`), else in memory."""
 
@@ -133,12 +137,13 @@ class SimOptions:
         if self.firmware is not None:
             from sim_backend.avr.device import FirmwareDevice
 
-            elf, model = self.firmware, self.model
-            return lambda: FirmwareDevice(elf, model, eeprom=eeprom)
+            elf, model, wiring = self.firmware, self.model, self.wiring
+            return lambda: FirmwareDevice(elf, model, wiring=wiring, eeprom=eeprom)
         config = DeviceConfig(
             baud=self.baud,
             rx_drain_ms=self.faults.rx_drain_ms,
             measure_loop=measure_loop,
+            wiring=self.wiring,
         )
         model, native = self.model, native_wanted()  # one choice for every boot of the port
         return lambda: virtual_device(model, config, native, eeprom)
@@ -214,6 +219,7 @@ def from_items(
         reset_delay_s=value("reset_delay_s", _float, 0.0),
         faults=faults,
         firmware=value("firmware", str, None) or None,
+        wiring=Wiring.parse(value("wiring", str, "")),
         eeprom=value("eeprom", str, None) or None,
     )
 

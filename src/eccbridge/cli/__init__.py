@@ -40,9 +40,16 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "stop": ("stop", "Stop both wheels of a rig."),
     "config": ("config", "Read or change the settings kept on a rig's board."),
     "run": ("run", "Run a wheel-speed profile on a rig; CSV, progress, summary."),
-    "goto": ("goto", "Drive the body to a target displacement and stop there."),
-    "sweep": ("sweep", "Run a grid of planar-model experiments over all cores; table and picture."),
+    "goto": ("goto", "Drive the body to a displacement or to a pose in the plane; stop there."),
+    "follow": ("follow", "Drive the body along a path of waypoints and stop at its end."),
+    "sweep": ("sweep", "Run a grid of planar-model runs over any parameter; table and picture."),
+    "optimize": ("optimize", "Search wheel profiles for the best gait on a surface (Optuna)."),
     "replay": ("replay", "Turn a CSV of run or simulate into a Rerun recording or live view."),
+    "fit": ("fit", "Fit mu, M0, k (or planar parameters) to a recorded run, with intervals."),
+    "compare": ("compare", "Compare the model with a recorded run: differences and pictures."),
+    "firmware": ("firmware", "Build the Arduino firmware and flash it onto the board."),
+    "check": ("check", "Check a rig's wiring, telemetry and watchdog (bring-up)."),
+    "tune": ("tune", "Tune one wheel's speed loop from step tests; keep the gains if better."),
     "track": ("track", "Track the rig's markers in a video; calibrate; print markers; film a sim."),
 }
 

@@ -17,7 +17,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, resolve_port
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_from_both
 from eccbridge.errors import UsageError
 from eccbridge.rig import Rig
 from eccbridge.rig import settings as st
@@ -77,14 +77,16 @@ def _changed(rig: Rig, what: str, record: p.SetSettings) -> None:
         click.echo(f"  {key} = {st.format_value(value)}")
 
 
-def _split(words: tuple[str, ...], port_option: str | None) -> tuple[str, str, tuple[str, ...]]:
+def _split(
+    words: tuple[str, ...], port_option: str | None
+) -> tuple[str | None, str, tuple[str, ...]]:
     """PORT (the argument or ``--port``, as every rig command takes it), ACTION, the rest."""
     if words and words[0] in ACTIONS:  # config --port P get ... (or no port at all)
         positional, rest = None, words
     else:
         positional, rest = (words[0] if words else None), words[1:]
     source = click.get_current_context().get_parameter_source("port_option")
-    port = resolve_port(positional, port_option, source)
+    port = port_from_both(positional, port_option, source)
     if not rest or rest[0] not in ACTIONS:
         choices = ", ".join(repr(a) for a in ACTIONS)
         given = f"{rest[0]!r} is not one of {choices}" if rest else f"missing, one of {choices}"

@@ -4,18 +4,18 @@ A rig command takes the port, the line and the handshake settings with these dec
 every command spells them the same way::
 
     @click.command(cls=OneLineCommand, help=f"... PORT: {PORT_HELP}")
-    @port_option          # PORT or --port PORT -> the function's `port: str`
+    @port_option          # PORT or --port PORT -> the function's `port: str | None`
     @baud_option          # --baud (ECCBRIDGE_BAUD) -> `baud: int`
     @connect_options      # --connect-timeout, --reset-wait -> `connect_timeout_s`, `reset_wait_s`
-    def command(port: str, baud: int, connect_timeout_s: float, reset_wait_s: float | None):
+    def command(port: str | None, baud: int, connect_timeout_s: float, reset_wait_s: float | None):
         with open_rig(port, baud, connect_timeout_s, reset_wait_s) as rig:
             ...
 
 The port: ``eccbridge info sim://`` and ``eccbridge info --port sim://`` are the same; both at
-once must agree; neither is a usage error (exit 2). The config file's ``port`` key is the
-``--port`` default (:mod:`eccbridge.cli.configfile`). :func:`resolve_port` is the one place that
-decides, and the place for what the port discovery adds (``ECCBRIDGE_PORT`` as the option's
-``envvar``, ``--port auto``).
+once must agree; neither is ``$ECCBRIDGE_PORT`` or the one board plugged in (``auto``). The
+config file's ``port`` key is the ``--port`` default (:mod:`eccbridge.cli.configfile`).
+:func:`port_from_both` decides between the two forms; :func:`open_rig` resolves ``auto`` and a
+missing one.
 """
 
 from __future__ import annotations
@@ -37,12 +37,19 @@ _COMMAND_TIMEOUT = "eccbridge.command_timeout_s"
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-PORT_HELP = "Device path (/dev/ttyACM0) or pyserial URL (sim://?mu=0.3, socket://HOST:PORT)."
+PORT_HELP = (
+    "Device path (/dev/ttyACM0), pyserial URL (sim://?mu=0.3, socket://HOST:PORT) or auto (the "
+    "one board plugged in); default: $ECCBRIDGE_PORT, else auto."
+)
 BAUD_ENV = "ECCBRIDGE_BAUD"
 
 
-def resolve_port(positional: str | None, option: str | None, option_source: Any) -> str:
-    """The port from ``PORT`` and ``--port`` (whose value may come from the config file)."""
+def port_from_both(positional: str | None, option: str | None, option_source: Any) -> str | None:
+    """The port from ``PORT`` and ``--port`` (whose value may come from the config file).
+
+    ``None`` when neither is given: :func:`open_rig` then takes ``$ECCBRIDGE_PORT`` or the one
+    board plugged in (``auto``, :func:`eccbridge.rig.discovery.resolve_port`).
+    """
     if (
         positional is not None
         and option is not None
@@ -51,8 +58,8 @@ def resolve_port(positional: str | None, option: str | None, option_source: Any)
     ):
         raise UsageError(f"the port twice, {positional!r} and --port {option!r}: give it once")
     port = positional if positional is not None else option
-    if port is None or not port.strip():
-        raise UsageError(f"no port given: eccbridge ... PORT or --port PORT ({PORT_HELP})")
+    if port is not None and not port.strip():
+        raise UsageError(f"an empty port: eccbridge ... PORT or --port PORT ({PORT_HELP})")
     return port
 
 
@@ -62,7 +69,7 @@ def port_option(func: F) -> F:
     @functools.wraps(func)
     def wrapper(*args: Any, port_argument: str | None, port_option: str | None, **kw: Any) -> Any:
         ctx = click.get_current_context()
-        port = resolve_port(port_argument, port_option, ctx.get_parameter_source("port_option"))
+        port = port_from_both(port_argument, port_option, ctx.get_parameter_source("port_option"))
         return func(*args, port=port, **kw)
 
     wrapper = click.argument("port_argument", metavar="[PORT]", required=False)(wrapper)
@@ -71,6 +78,10 @@ def port_option(func: F) -> F:
         help="The rig, instead of the PORT argument: device path or URL.",
     )(wrapper)  # fmt: skip
     return wrapper  # type: ignore[return-value]
+
+
+port_argument = port_option
+"""The same ``[PORT]``/``--port`` pair (every rig command takes both forms)."""
 
 
 def baud_option(func: F) -> F:
@@ -109,13 +120,18 @@ def connect_options(func: F) -> F:
 
 
 def open_rig(
-    port: str,
+    port: str | None,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
     **kwargs: Any,
 ) -> Rig:
-    """Open the rig with the command line's settings (``--command-timeout`` included)."""
+    """Open the rig with the command line's settings (``--command-timeout`` included); no
+    port or ``auto`` is $ECCBRIDGE_PORT or the one board plugged in
+    (:func:`eccbridge.rig.discovery.resolve_port`)."""
+    from eccbridge.rig.discovery import resolve_port
+
+    port = resolve_port(port)
     ctx = click.get_current_context(silent=True)
     if ctx is not None and ctx.meta.get(_COMMAND_TIMEOUT) is not None:
         kwargs.setdefault("command_timeout_s", ctx.meta[_COMMAND_TIMEOUT])

@@ -157,7 +157,7 @@ class RunSummary:
 @connect_options
 @one_line_errors
 def command(
-    port: str,
+    port: str | None,
     profile_spec: str,
     duration_s: float | None,
     csv_path: Path | None,
@@ -197,7 +197,7 @@ def command(
             rig.set_telemetry(rate_hz, ground_truth=truth)
             progress: ProgressBar[int] = click.progressbar(
                 length=1000,
-                label=f"{profile.name} on {port}",
+                label=f"{profile.name} on {rig.port_name}",
                 file=sys.stderr,
                 show_eta=True,
                 hidden=no_progress,

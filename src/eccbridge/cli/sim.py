@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.values import FINITE, PARAM, overrides_of
+from eccbridge.cli.values import FRICTION, PARAM, overrides_of
 from eccbridge.errors import UsageError
 
 
@@ -62,6 +62,13 @@ _VALUE_OPTIONS = (
         "Body physics: planar (both wheels move the body) or line (the paper's 1-D model, "
         "wheel 1 on a fixed axle) [planar].",
     ),
+    (
+        "--wiring",
+        "wiring",
+        "FAULTS",
+        "Miswire on purpose: swap_ab0, dead_b1, motors_swapped, "
+        "reverse_motor0, stall1... comma-separated (what `eccbridge check` finds).",
+    ),
 )
 
 
@@ -89,8 +96,9 @@ def _options(func: Any) -> Any:
     "--tcp binds beyond loopback.",
 )
 @click.option(
-    "--mu", type=FINITE, default=None, metavar="X", help="Friction coefficient (Table 3: 0.3)."
-)
+    "--mu", type=FRICTION, default=None, metavar="X|SURFACE",
+    help="Friction coefficient, or a surface of the library (glass, ...) [Table 3: 0.3].",
+)  # fmt: skip
 @click.option(
     "--param",
     "params",

@@ -24,7 +24,7 @@ from eccbridge.cli.recordopts import (
     open_recording,
     recording_options,
 )
-from eccbridge.cli.values import FINITE, PARAM, POSITIVE, overrides_of
+from eccbridge.cli.values import FINITE, FRICTION, PARAM, POSITIVE, overrides_of
 from eccbridge.errors import UsageError
 
 CSV_COLUMNS = (
@@ -50,7 +50,10 @@ CSV_COLUMNS = (
     metavar="S",
     help="Simulated time in seconds.",
 )
-@click.option("--mu", type=FINITE, default=None, help="Friction coefficient (Table 3: 0.3).")
+@click.option(
+    "--mu", type=FRICTION, default=None, metavar="X|SURFACE",
+    help="Friction coefficient, or a surface of the library (glass, ...) [Table 3: 0.3].",
+)  # fmt: skip
 @click.option(
     "--duty",
     type=FINITE,

@@ -211,6 +211,8 @@ class Rig:
         self._seq = 0
         self._pendings: dict[tuple[int, int], _Pending] = {}
         self._hb: _Pending | None = None
+        self._heartbeats_paused = False
+        self._trip_expected = False  # heartbeats_paused() until the next command is answered
         self._hb_interval_s = 0.1
         self._session = False
         self._booted = False
@@ -658,6 +660,7 @@ class Rig:
 
     def _remember(self, msg: p.Message) -> None:
         """Keep what a reconnection must restore."""
+        self._trip_expected = False
         if isinstance(msg, p.SetDuty | p.SetSpeed | p.ProfileStart):
             self._moving = True
         elif isinstance(msg, p.Stop | p.Estop):
@@ -904,6 +907,18 @@ class Rig:
                 self.stats.heartbeats_unanswered += 1
             self._cmd_lock.release()
 
+    @contextlib.contextmanager
+    def heartbeats_paused(self) -> Iterator[None]:
+        """Send no heartbeats inside the block, so the device's host watchdog can be seen to act
+        (``eccbridge check``); commands sent meanwhile still feed it. The trip is asked for, so
+        it does not end the session: until the next command is answered it is only logged."""
+        self._heartbeats_paused = True
+        self._trip_expected = True
+        try:
+            yield
+        finally:
+            self._heartbeats_paused = False
+
     def _heartbeat(self) -> None:
         """Send HEARTBEAT when the link has been quiet for a fifth of the device's watchdog.
 
@@ -915,7 +930,7 @@ class Rig:
         500 ms watchdog, and one corrupted heartbeat stopped the rig). It never starts while a
         command waits for the channel.
         """
-        if not self._session or self._lost is not None:
+        if not self._session or self._lost is not None or self._heartbeats_paused:
             return
         now = self._clock()
         hb = self._hb
@@ -1032,6 +1047,9 @@ class Rig:
         device had nothing to stop and the next frame clears the flag; that is logged only.
         """
         if self._device_stop is not None:
+            return
+        if self._trip_expected:
+            log.info("%s: the device's host watchdog tripped, as asked", self.port_name)
             return
         if not self._moving:
             if not self._idle_trip_logged:

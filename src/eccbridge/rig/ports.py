@@ -111,5 +111,8 @@ def open_port(port: str, baud: int = DEFAULT_BAUD) -> SerialPort:
             raise RigConnectionError(
                 f"cannot open {port}: another program has it open (a rig has one controller)"
             ) from None
-        raise RigConnectionError(f"cannot open {port}: {exc}") from None
+        from eccbridge.rig.discovery import permission_hint
+
+        hint = permission_hint(port, exc)
+        raise RigConnectionError(hint or f"cannot open {port}: {exc}") from None
     return handle
