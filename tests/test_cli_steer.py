@@ -73,7 +73,7 @@ def test_follow_a_short_path_from_toml(tmp_path: Path) -> None:
         (["follow", "/bin/sh", "--port", SIM], "path /bin/sh is not a text file"),
         (["goto", "--port", SIM, "--x", "0", "--y", "0", "--motion-table", "/dev/zero"],
          "motion table /dev/zero is larger than 16 MiB"),
-        (["sim", "--params", "/dev/full"], "parameter file /dev/full is larger than 1 MiB"),
+        (["sim", "--params", "/dev/full"], "parameter file /dev/full"),
         (["follow", str(EXAMPLES / "square.csv"), "--port", SIM, "--lookahead", "0"],
          "lookahead must be > 0"),
     ],

@@ -233,6 +233,8 @@ class SimServer:
     def _host_bytes(self, data: bytes) -> None:
         if data:
             self.driver.run()  # the device is up to now (it may have slept) before they set off
+            if self.link.disconnected:
+                return  # the line's disconnect fault came due meanwhile: serve() ends next
             self.link.host_write(data, at_s=self.driver.input_s(self.clock()))
 
     def _read_pty(self) -> None:
