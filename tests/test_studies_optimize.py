@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import builtins
 import csv
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -86,6 +87,16 @@ def test_the_command_writes_its_outputs(tmp_path: Path) -> None:
     assert profiles.load(str(tmp_path / "best.toml")).name == "pulse-speed-mu0.52"
     assert (tmp_path / "pareto.svg").read_text().count("Pareto front") == 1
     assert "| forth (duty -1) |" in (tmp_path / "trials.md").read_text()
+    res = CliRunner().invoke(
+        main,
+        ["optimize", "--surface", "glass", "--budget", "2", "--revs", "5", "--warmup", "1",
+         "--workers", "1", "--out", str(tmp_path / "j"), "--no-progress", "--json"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)  # the whole of standard output is one document
+    assert doc["command"] == "optimize" and doc["trials"] == 2 and doc["family"] == "pulse"
+    assert doc["best"]["speed"] > 0 and "width_deg" in doc["best"]["values"]
+    assert doc["baseline_forth"]["status"] == "ok" and Path(doc["files"]["trials"]).exists()
 
 
 @pytest.mark.parametrize(

@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.rerunopts import warn
 from eccbridge.cli.studyopts import executor_options
 from eccbridge.cli.values import FiniteFloat
@@ -24,6 +25,8 @@ from eccbridge.errors import UsageError
 
 if TYPE_CHECKING:
     from click._termui_impl import ProgressBar
+
+    from eccbridge.studies.optimize import GaitResult
 
 FAMILY_NAMES = ("pulse", "phase", "sideways", "spin")
 OBJECTIVE_NAMES = ("speed", "efficiency", "straightness")
@@ -82,6 +85,7 @@ def surface_mu(name: str) -> float:
               help="Run the best profile on this rig (e.g. sim://?lockstep=1&mu=0.31) and "
               "compare its measured speed with the prediction.")  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@json_option
 @one_line_errors
 def command(
     mu: float | None,
@@ -149,8 +153,15 @@ def command(
         streamed.close()
     baseline = opt.baseline_forth(params, revs, warmup_revs)
     files = opt.write_outputs(result, baseline, out_dir)
-    for line in opt.summary_lines(result, baseline, files):
-        click.echo(line)
+    report = Report("optimize")
+    report.add("family", family)
+    report.add("objective", objective)
+    report.add("trials", len(result.results))
+    report.add("failed", result.failed)
+    report.add("best", _gait(result.best))
+    report.add("baseline_forth", _gait(baseline))
+    report.add("files", files)
+    report.add_lines("summary", opt.summary_lines(result, baseline, files))
     if validate_port is not None:
         if result.best is None:
             raise UsageError("--validate: no trial finished, nothing to validate")
@@ -160,7 +171,18 @@ def command(
             measured = opt.measure_on_rig(rig, result.best)
         predicted = result.best.speed
         ratio = measured / predicted if predicted > 0 else math.nan
-        click.echo(
+        report.add(
+            "validated",
+            {"port": validate_port, "measured_speed": measured, "predicted_speed": predicted},
             f"validated on {validate_port}: {u.show_speed(measured):.2f} {u.speed} measured, "
-            f"{u.show_speed(predicted):.2f} {u.speed} predicted ({(ratio - 1) * 100:+.1f} %)"
+            f"{u.show_speed(predicted):.2f} {u.speed} predicted ({(ratio - 1) * 100:+.1f} %)",
         )
+    report.emit()
+
+
+def _gait(r: GaitResult | None) -> dict[str, Any] | None:
+    """A trial for ``--json``: its parameters and measurements (SI units, module notes)."""
+    if r is None:
+        return None
+    return {"values": dict(r.trial.values), "speed": r.speed, "energy_per_unit": r.energy_per_unit,
+            "off_axis": r.off_axis, "status": r.status}  # fmt: skip
