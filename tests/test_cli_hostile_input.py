@@ -200,6 +200,8 @@ CASES = [
     ("binary TOML for sim --params", ["sim", "--params", "@binary"], 2, "not a text file"),
     ("binary TOML for run --profile", ["run", "--port", LOCKSTEP, "--profile", "@binary"], 2,
      "not a text file"),
+    ("run --profile /dev/full (no end)", ["run", "--port", LOCKSTEP, "--profile", "/dev/full"],
+     2, "profile /dev/full is larger than 1 MiB"),
     ("full --csv in run", ["run", "--port", LOCKSTEP, "--profile", "w0=duty:1@0.2s",
      "--no-progress", "--csv", "/dev/full"], 2, "No space left"),
     ("unwritable --csv in run", ["run", "--port", LOCKSTEP, "--profile", "w0=duty:1@0.2s",

@@ -431,10 +431,18 @@ def profile_from_mapping(data: Mapping[str, Any], name: str) -> Profile:
     )
 
 
+MAX_PROFILE_BYTES = 1 << 20
+"""The largest profile file read."""
+
+
 def load_toml(path: Path) -> Profile:
     """A profile from a TOML file, with file and position in every error."""
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_PROFILE_BYTES + 1)  # a device such as /dev/full has no end
+        if len(raw) > MAX_PROFILE_BYTES:
+            raise UsageError(f"profile {path} is larger than {MAX_PROFILE_BYTES >> 20} MiB")
+        text = raw.decode("utf-8")
     except OSError as exc:
         raise UsageError(f"cannot read profile {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
