@@ -14,6 +14,17 @@ settings.register_profile("eccbridge", deadline=None, derandomize=True)
 settings.load_profile("eccbridge")
 
 
+@pytest.fixture(autouse=True)
+def _no_user_config(
+    tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No test reads the user's ~/.config/eccbridge/config.toml or ECCBRIDGE_* settings."""
+    home = tmp_path_factory.mktemp("config-home")
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(Path(home)))
+    for name in ("ECCBRIDGE_CONFIG", "ECCBRIDGE_BAUD", "ECCBRIDGE_PORT"):
+        monkeypatch.delenv(name, raising=False)
+
+
 @pytest.fixture(scope="session")
 def ident_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[TrueRig, Path]:
     """One short identification run of a known line rig, 0.5 mm pose noise (recorded once)."""

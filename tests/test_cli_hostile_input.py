@@ -200,6 +200,8 @@ CASES = [
     ("binary TOML for sim --params", ["sim", "--params", "@binary"], 2, "not a text file"),
     ("binary TOML for run --profile", ["run", "--port", LOCKSTEP, "--profile", "@binary"], 2,
      "not a text file"),
+    ("run --profile /dev/full (no end)", ["run", "--port", LOCKSTEP, "--profile", "/dev/full"],
+     2, "profile /dev/full is larger than 1 MiB"),
     ("full --csv in run", ["run", "--port", LOCKSTEP, "--profile", "w0=duty:1@0.2s",
      "--no-progress", "--csv", "/dev/full"], 2, "No space left"),
     ("unwritable --csv in run", ["run", "--port", LOCKSTEP, "--profile", "w0=duty:1@0.2s",
@@ -244,7 +246,8 @@ CASES = [
 def test_the_campaign_defects_end_in_one_line(
     what: str, args: list[str], code: int, fragment: str, hostile: tuple[Path, dict[str, str]]
 ) -> None:
-    tmp, files = hostile
+    tmp, _ = hostile
+    files = _files(tmp)  # afresh: the hostile-value examples may have written over them
     extra = {"@binary": files["binary"], "@file": str(tmp / "a-file"),
              "@csv": str(tmp / "replay-in.csv")}  # fmt: skip
     huge, inf = tmp / "huge.toml", tmp / "inf.toml"

@@ -119,6 +119,6 @@ def test_run_counts_the_telemetry_it_recorded_not_what_came_before() -> None:
         rig.add_listener(summary)
         rig.sleep(0.5)
         rig.remove_listener(summary)
-        lines = summary.lines(rig, profiles.parse_inline("w0=duty:0.5@1s"))
+        lines = summary.report(rig, profiles.parse_inline("w0=duty:0.5@1s")).lines
     assert rig.stats.telemetry > summary.rows + 20
     assert f"telemetry {summary.rows} recorded" in "\n".join(lines)

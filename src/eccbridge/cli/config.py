@@ -17,7 +17,7 @@ import click
 
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
+from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_from_both
 from eccbridge.errors import UsageError
 from eccbridge.rig import Rig
 from eccbridge.rig import settings as st
@@ -77,24 +77,41 @@ def _changed(rig: Rig, what: str, record: p.SetSettings) -> None:
         click.echo(f"  {key} = {st.format_value(value)}")
 
 
+def _split(
+    words: tuple[str, ...], port_option: str | None
+) -> tuple[str | None, str, tuple[str, ...]]:
+    """PORT (the argument or ``--port``, as every rig command takes it), ACTION, the rest."""
+    if words and words[0] in ACTIONS:  # config --port P get ... (or no port at all)
+        positional, rest = None, words
+    else:
+        positional, rest = (words[0] if words else None), words[1:]
+    source = click.get_current_context().get_parameter_source("port_option")
+    port = port_from_both(positional, port_option, source)
+    if not rest or rest[0] not in ACTIONS:
+        choices = ", ".join(repr(a) for a in ACTIONS)
+        given = f"{rest[0]!r} is not one of {choices}" if rest else f"missing, one of {choices}"
+        raise UsageError(f"Invalid value for 'ACTION': {given}")
+    return port, rest[0], rest[1:]
+
+
 @click.command(cls=OneLineCommand, help=HELP)
-@click.argument("port")
-@click.argument("action", type=click.Choice(ACTIONS), metavar="ACTION")
-@click.argument("args", nargs=-1, metavar="[NAME | NAME=VALUE... | FILE]")
+@click.option("--port", "port_option", metavar="PORT", default=None,
+              help="The rig, instead of the PORT argument: device path or URL.")  # fmt: skip
+@click.argument("words", nargs=-1, metavar="[PORT] ACTION [NAME | NAME=VALUE... | FILE]")
 @click.option("--json", "as_json", is_flag=True, help="get: print JSON instead of lines.")
 @baud_option
 @connect_options
 @one_line_errors
 def command(
-    port: str,
-    action: str,
-    args: tuple[str, ...],
+    port_option: str | None,
+    words: tuple[str, ...],
     as_json: bool,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
 ) -> None:
     """One action on the settings; the values of set and import are checked before connecting."""
+    port, action, args = _split(words, port_option)
     changes: dict[str, st.Value] = {}
     if action == "set":
         changes.update(_pairs(args))

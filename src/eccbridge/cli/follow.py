@@ -14,7 +14,8 @@ import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
 from eccbridge.cli.goto import PLANAR_TOLERANCE_M
-from eccbridge.cli.rerunopts import rerun_options
+from eccbridge.cli.output import Report, json_option
+from eccbridge.cli.recordopts import RecordingRequest, recording_options
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig
 from eccbridge.cli.steeropts import (
     Session,
@@ -32,24 +33,35 @@ from eccbridge.control.follow import CROSS_TRACK_SPACING_M, FollowResult, follow
 from eccbridge.control.path import load_path
 
 
-def summary_lines(result: FollowResult, run: Session) -> list[str]:
-    """The summary, one fact per line."""
+def summary(result: FollowResult, run: Session) -> Report:
+    """The summary: one fact per line, or one JSON document (``--json``)."""
     r = result
     end_x, end_y = r.path.points[-1]
     head = ""
     if r.path.final_heading_rad is not None:
         head = f", {math.degrees(r.path.final_heading_rad):+.1f} deg"
-    out = [
-        f"path: {r.path.name}, {len(r.path.points)} waypoints, {r.path.length_m:.3f} m",
-        f"end: ({end_x:+.4f} m, {end_y:+.4f} m{head})",
-        f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, {math.degrees(r.end.theta_rad):+.1f} "
-        f"deg, {run.pose.label}), error {r.end_distance_m * 1e3:.1f} mm, heading "
-        f"{math.degrees(r.end_heading_error_rad):+.1f} deg",
-        f"cross-track: rms {r.cross_track_rms_m * 1e3:.1f} mm, max {r.cross_track_max_m * 1e3:.1f}"
-        f" mm (every {CROSS_TRACK_SPACING_M * 1e3:g} mm of travel)",
-        f"time: {r.time_s:.2f} s, {r.steps} step(s)",
-    ]
-    return out + run.summary_tail(r.loop, r.ended)
+    out = Report("follow")
+    out.add("path", {"name": r.path.name, "waypoints": len(r.path.points),
+                     "length_m": r.path.length_m},
+            f"path: {r.path.name}, {len(r.path.points)} waypoints, "
+            f"{r.path.length_m:.3f} m")  # fmt: skip
+    out.add("end", {"x_m": end_x, "y_m": end_y, "theta_rad": r.path.final_heading_rad},
+            f"end: ({end_x:+.4f} m, {end_y:+.4f} m{head})")  # fmt: skip
+    out.add("reached", {"x_m": r.end.x_m, "y_m": r.end.y_m, "theta_rad": r.end.theta_rad},
+            f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, "
+            f"{math.degrees(r.end.theta_rad):+.1f} deg, {run.pose.label}), error "
+            f"{r.end_distance_m * 1e3:.1f} mm, heading "
+            f"{math.degrees(r.end_heading_error_rad):+.1f} deg")  # fmt: skip
+    out.add("error_m", r.end_distance_m)
+    out.add("heading_error_rad", r.end_heading_error_rad)
+    out.add("cross_track_m", {"rms": r.cross_track_rms_m, "max": r.cross_track_max_m},
+            f"cross-track: rms {r.cross_track_rms_m * 1e3:.1f} mm, max "
+            f"{r.cross_track_max_m * 1e3:.1f} mm (every {CROSS_TRACK_SPACING_M * 1e3:g} mm of "
+            "travel)")  # fmt: skip
+    out.add("time_s", r.time_s, f"time: {r.time_s:.2f} s, {r.steps} step(s)")
+    out.add("steps", r.steps)
+    run.add_tail(out, r.loop, r.ended)
+    return out
 
 
 @click.command(
@@ -86,7 +98,8 @@ def summary_lines(result: FollowResult, run: Session) -> list[str]:
 )
 @steering_options
 @run_options
-@rerun_options
+@recording_options
+@json_option
 @baud_option
 @connect_options
 @one_line_errors
@@ -106,8 +119,7 @@ def command(
     pose_text: str,
     calib_path: Path | None,
     pose_lost_s: float,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -128,10 +140,10 @@ def command(
                 "parameters": f"tolerance {tolerance_m} m, lookahead {lookahead_m} m, "
                 f"timeout {timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
         pose_args = (pose_text, calib_path, pose_lost_s)
-        with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
+        with session(rig, csv_path, recording, meta, pose_args) as run:
             result = follow(
                 rig, path, table, settings, rate_hz=rate_hz,
                 telemetry_hz=max(100, int(rate_hz)), pose_source=run.pose.source,
                 keep_ended=True, on_tick=progress_printer(what, no_progress, pose_at),
             )  # fmt: skip
-    finish(summary_lines(result, run), result.ended)
+    finish(summary(result, run), result.ended)

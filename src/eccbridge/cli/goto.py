@@ -15,7 +15,8 @@ from pathlib import Path
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import rerun_options
+from eccbridge.cli.output import Report, json_option
+from eccbridge.cli.recordopts import RecordingRequest, recording_options
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.cli.steeropts import (
     Session,
@@ -31,6 +32,7 @@ from eccbridge.cli.steeropts import (
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.control import GotoResult, GotoSettings, Tick, goto
 from eccbridge.control.goto import GotoController
+from eccbridge.control.loop import Pose
 from eccbridge.control.planar import PoseResult, check_target, goto_pose
 from eccbridge.errors import UsageError
 from eccbridge.rig.discovery import resolve_port
@@ -39,36 +41,50 @@ LINE_TOLERANCE_M = 0.005
 PLANAR_TOLERANCE_M = 0.01
 
 
-def summary_lines(result: GotoResult, run: Session) -> list[str]:
-    """The summary of a goto along x, one fact per line."""
-    out = [
-        f"target: {result.target_m:+.4f} m",
-        f"reached: {result.reached_m:+.4f} m (from x = {result.start_x_m:+.4f} m, "
-        f"{run.pose.label})",
-        f"error: {result.error_m * 1e3:+.1f} mm",
-        f"time: {result.time_s:.2f} s, {result.approaches} approach(es)"
-        + (", sense of rotation flipped after the first motion" if result.sign_flipped else ""),
-        f"revolutions: w0 {result.revolutions:+.2f}",
-    ]
-    return out + run.summary_tail(result.loop, result.ended)
+def summary(result: GotoResult, run: Session) -> Report:
+    """The summary of a goto along x: one fact per line, or one JSON document (``--json``)."""
+    r = result
+    flipped = ", sense of rotation flipped after the first motion" if r.sign_flipped else ""
+    out = Report("goto")
+    out.add("target_m", r.target_m, f"target: {r.target_m:+.4f} m")
+    out.add("reached_m", r.reached_m,
+            f"reached: {r.reached_m:+.4f} m (from x = {r.start_x_m:+.4f} m, "
+            f"{run.pose.label})")  # fmt: skip
+    out.add("start_x_m", r.start_x_m)
+    out.add("error_m", r.error_m, f"error: {r.error_m * 1e3:+.1f} mm")
+    out.add("time_s", r.time_s, f"time: {r.time_s:.2f} s, {r.approaches} approach(es){flipped}")
+    out.add("approaches", r.approaches)
+    out.add("sign_flipped", r.sign_flipped)
+    out.add("revolutions", {"w0": r.revolutions}, f"revolutions: w0 {r.revolutions:+.2f}")
+    run.add_tail(out, r.loop, r.ended)
+    return out
 
 
-def pose_summary_lines(result: PoseResult, run: Session) -> list[str]:
-    """The summary of a goto in the plane, one fact per line."""
+def _pose(pose: Pose) -> dict[str, float]:
+    return {"x_m": pose.x_m, "y_m": pose.y_m, "theta_rad": pose.theta_rad}
+
+
+def pose_summary(result: PoseResult, run: Session) -> Report:
+    """The summary of a goto in the plane: one fact per line, or one JSON document."""
     r = result
     head = (
         "" if r.target_heading_rad is None else f", {math.degrees(r.target_heading_rad):+.1f} deg"
     )
-    out = [
-        f"target: ({r.target_x_m:+.4f} m, {r.target_y_m:+.4f} m{head})",
-        f"start: ({r.start.x_m:+.4f} m, {r.start.y_m:+.4f} m, "
-        f"{math.degrees(r.start.theta_rad):+.1f} deg)",
-        f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, "
-        f"{math.degrees(r.end.theta_rad):+.1f} deg, {run.pose.label})",
-        f"error: {r.distance_m * 1e3:.1f} mm, heading {math.degrees(r.heading_error_rad):+.1f} deg",
-        f"time: {r.time_s:.2f} s, {r.steps} step(s)",
-    ]
-    return out + run.summary_tail(r.loop, r.ended)
+    out = Report("goto")
+    out.add("target", {"x_m": r.target_x_m, "y_m": r.target_y_m,
+                       "theta_rad": r.target_heading_rad},
+            f"target: ({r.target_x_m:+.4f} m, {r.target_y_m:+.4f} m{head})")  # fmt: skip
+    out.add("start", _pose(r.start), f"start: ({r.start.x_m:+.4f} m, {r.start.y_m:+.4f} m, "
+            f"{math.degrees(r.start.theta_rad):+.1f} deg)")  # fmt: skip
+    out.add("reached", _pose(r.end), f"reached: ({r.end.x_m:+.4f} m, {r.end.y_m:+.4f} m, "
+            f"{math.degrees(r.end.theta_rad):+.1f} deg, {run.pose.label})")  # fmt: skip
+    out.add("error_m", r.distance_m, f"error: {r.distance_m * 1e3:.1f} mm, heading "
+            f"{math.degrees(r.heading_error_rad):+.1f} deg")  # fmt: skip
+    out.add("heading_error_rad", r.heading_error_rad)
+    out.add("time_s", r.time_s, f"time: {r.time_s:.2f} s, {r.steps} step(s)")
+    out.add("steps", r.steps)
+    run.add_tail(out, r.loop, r.ended)
+    return out
 
 
 @click.command(
@@ -128,7 +144,8 @@ def pose_summary_lines(result: PoseResult, run: Session) -> list[str]:
 )
 @steering_options
 @run_options
-@rerun_options
+@recording_options
+@json_option
 @baud_option
 @connect_options
 @one_line_errors
@@ -152,8 +169,7 @@ def command(
     pose_text: str,
     calib_path: Path | None,
     pose_lost_s: float,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
@@ -182,14 +198,14 @@ def command(
                     f" heading {heading_deg:g} deg"), "parameters": f"tolerance "
                     f"{settings.tolerance_m} m, {heading_tolerance_deg} deg, timeout "
                     f"{settings.timeout_s} s, rate {rate_hz} Hz, table {table.source}"}  # fmt: skip
-            with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
+            with session(rig, csv_path, recording, meta, pose_args) as run:
                 result = goto_pose(
                     rig, x_m, y_m, heading, table, settings,
                     rate_hz=rate_hz, telemetry_hz=max(100, int(rate_hz)),
                     pose_source=run.pose.source, keep_ended=True,
                     on_tick=progress_printer(what, no_progress, pose_at),
                 )  # fmt: skip
-        finish(pose_summary_lines(result, run), result.ended)
+        finish(pose_summary(result, run), result.ended)
         return
     assert target_m is not None
     tol = LINE_TOLERANCE_M if tolerance_m is None else tolerance_m
@@ -210,11 +226,11 @@ def command(
         meta = {"command": "goto", "profile": f"goto {target_m:+.4f} m",
                 "parameters": f"tolerance {tol} m, timeout {line_settings.timeout_s} s, "
                 f"rate {rate_hz} Hz, drive {drive_min}..{drive_max}"}  # fmt: skip
-        with session(rig, csv_path, save_path, viewer, meta, pose_args) as run:
+        with session(rig, csv_path, recording, meta, pose_args) as run:
             result1 = goto(
                 rig, target_m, line_settings, rate_hz=rate_hz,
                 telemetry_hz=max(100, int(rate_hz)), pose_source=run.pose.source,
                 keep_ended=True,
                 on_tick=progress_printer(f"goto {target_m:+.4f} m", no_progress, where),
             )  # fmt: skip
-    finish(summary_lines(result1, run), result1.ended)
+    finish(summary(result1, run), result1.ended)

@@ -1,4 +1,8 @@
-"""``--save FILE.rrd`` and ``--viewer``, shared by ``run``, ``goto``, ``simulate`` and ``replay``.
+"""``--save FILE.rrd`` and ``--viewer`` alone, for the commands not yet on :mod:`recordopts`.
+
+``run``, ``goto`` along x, ``simulate``, ``replay`` and ``track`` take the full recording options
+(:mod:`eccbridge.cli.recordopts`: ``--connect``, ``--recording-id``, ``--mcap``); ``follow``,
+``goto`` in the plane, ``optimize``, ``fit``, ``compare`` and ``tune`` still take these two.
 
 The helpers here keep the commands' edits small and make one promise for all of them: the
 recording never changes how a command ends. A recording that cannot be set up for a reason the
@@ -14,6 +18,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
+
+from eccbridge.cli.recordopts import device_metadata
 
 if TYPE_CHECKING:  # rerun is imported only by a command that records
     from eccbridge.recording.rerun_logger import ColumnLogger, RerunLogger
@@ -52,13 +58,13 @@ def start_recording(
         return None
     from eccbridge.recording import rerun_logger as rl
 
-    rec = rl.open_stream(save, viewer, warn=warn)
+    rec = rl.open_stream(save, viewer)
     if rec is None:
         return None
     info = rig.info
     cpr = info.counts_per_rev if info is not None else rl.DEFAULT_COUNTS_PER_REV
     logger = rl.RerunLogger(rec, counts_per_rev=cpr)
-    logger.log_metadata({**rl.device_metadata(info), **meta})
+    logger.log_metadata({**device_metadata(info), **meta})
     rig.add_listener(logger)
     return logger
 
@@ -90,7 +96,7 @@ def open_recording(save: Path | None, viewer: bool, meta: Mapping[str, str]) -> 
         return None
     from eccbridge.recording import rerun_logger as rl
 
-    rec = rl.open_stream(save, viewer, warn=warn)
+    rec = rl.open_stream(save, viewer)
     if rec is None:
         return None
     columns = rl.ColumnLogger(rec)

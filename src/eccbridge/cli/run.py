@@ -23,8 +23,14 @@ from click._termui_impl import ProgressBar
 from eccbridge import profiles
 from eccbridge import protocol as p
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.poseopts import open_pose, pose_options
-from eccbridge.cli.rerunopts import rerun_options, start_recording, stop_recording
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    recording_options,
+    start_recording,
+    stop_recording,
+)
 from eccbridge.cli.rigopts import PORT_HELP, baud_option, connect_options, open_rig, port_option
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.errors import EccbridgeError
@@ -58,59 +64,76 @@ class RunSummary:
             self.last_truth = sample.truth
         self.rows += 1
 
-    def lines(
+    def report(
         self, rig: Rig, profile: profiles.Profile, ended: EccbridgeError | None = None
-    ) -> list[str]:
-        """The summary, one fact per line (``ended``: what the device ended the run with)."""
-        out = [f"profile: {profile.name} ({profile.inline()})"]
+    ) -> Report:
+        """The summary, one fact per line or one JSON document (``ended``: what the device ended
+        the run with)."""
+        out = Report("run")
+        out.add("profile", {"name": profile.name, "inline": profile.inline()},
+                f"profile: {profile.name} ({profile.inline()})")  # fmt: skip
         assert rig.info is not None
         cpr = rig.info.counts_per_rev
         if self.first is not None and self.last is not None:
             span = self.last.t_s - self.first.t_s
             a, b = self.first.telemetry, self.last.telemetry
             revs = ((b.enc0 - a.enc0) / cpr, (b.enc1 - a.enc1) / cpr)
-            out.append(f"duration: {span:.2f} s of device time")
-            out.append(f"revolutions: w0 {revs[0]:+.2f}, w1 {revs[1]:+.2f}")
+            out.add("duration_s", span, f"duration: {span:.2f} s of device time")
+            out.add("revolutions", {"w0": revs[0], "w1": revs[1]},
+                    f"revolutions: w0 {revs[0]:+.2f}, w1 {revs[1]:+.2f}")  # fmt: skip
             if span > 0:
                 w = [2 * math.pi * r / span for r in revs]
-                out.append(
+                out.add(
+                    "mean_wheel_speed_rad_s", {"w0": w[0], "w1": w[1]},
                     f"mean wheel speed: w0 {w[0]:+.2f} rad/s ({w[0] * RPM:+.0f} rpm), "
-                    f"w1 {w[1]:+.2f} rad/s ({w[1] * RPM:+.0f} rpm)"
-                )
+                    f"w1 {w[1]:+.2f} rad/s ({w[1] * RPM:+.0f} rpm)",
+                )  # fmt: skip
         else:
-            out.append("no telemetry received")
+            out.add("duration_s", None, "no telemetry received")
         if self.first_truth is not None and self.last_truth is not None:
             g0, g1 = self.first_truth, self.last_truth
-            out.append(
-                f"displacement: x {g1.x_m - g0.x_m:+.4f} m, y {g1.y_m - g0.y_m:+.4f} m, "
-                f"theta {math.degrees(g1.theta_rad - g0.theta_rad):+.2f} deg (ground truth)"
-            )
+            d = (g1.x_m - g0.x_m, g1.y_m - g0.y_m, math.degrees(g1.theta_rad - g0.theta_rad))
+            out.add(
+                "displacement", {"x_m": d[0], "y_m": d[1], "theta_deg": d[2]},
+                f"displacement: x {d[0]:+.4f} m, y {d[1]:+.4f} m, theta {d[2]:+.2f} deg "
+                "(ground truth)",
+            )  # fmt: skip
         else:
-            out.append("displacement: unknown (no pose source)")
+            out.add("displacement", None, "displacement: unknown (no pose source)")
         st = rig.stats
         causes = ", ".join(f"{k} {v}" for k, v in sorted(st.dropped.items()))
-        out.append(
+        out.add(
+            "frames", {"received": st.frames_ok, "telemetry_recorded": self.rows,
+                       "telemetry_lost": st.telemetry_lost},
             f"frames: {st.frames_ok} received, telemetry {self.rows} recorded, "
-            f"telemetry lost {st.telemetry_lost}"
-        )
-        out.append(
+            f"telemetry lost {st.telemetry_lost}",
+        )  # fmt: skip
+        out.add(
+            "errors", {"bad_frames_dropped": st.dropped_total, "dropped": dict(st.dropped),
+                       "retransmits": st.retransmits,
+                       "heartbeats_unanswered": st.heartbeats_unanswered,
+                       "host_timeouts": st.host_timeouts, "reconnects": st.reconnects},
             f"errors: {st.dropped_total} bad frames dropped ({causes}), "
             f"{st.retransmits} retransmits, {st.heartbeats_unanswered} heartbeats unanswered, "
-            f"{st.host_timeouts} host timeouts, {st.reconnects} reconnects"
-        )
-        out.append(
+            f"{st.host_timeouts} host timeouts, {st.reconnects} reconnects",
+        )  # fmt: skip
+        out.add(
+            "line", {"round_trip": rig.round_trip.summary(),
+                     "reader_stall_max_s": st.reader_gap_max_s},
             f"line: {rig.round_trip.summary()}; longest reader stall "
-            f"{st.reader_gap_max_s * 1e3:.0f} ms"
-        )
+            f"{st.reader_gap_max_s * 1e3:.0f} ms",
+        )  # fmt: skip
         if self.csv is not None:
-            out.append(f"csv: {self.csv.path} ({self.csv.rows} rows)")
+            out.add("csv", {"path": self.csv.path, "rows": self.csv.rows},
+                    f"csv: {self.csv.path} ({self.csv.rows} rows)")  # fmt: skip
         if ended is not None:
-            out.append(f"ended: {ended}")
+            out.add("ended", str(ended), f"ended: {ended}")
         return out
 
 
 @click.command(cls=OneLineCommand, help=f"Run a wheel-speed profile on the rig. PORT: {PORT_HELP}")
 @port_option
+@json_option
 @click.option(
     "--profile",
     "profile_spec",
@@ -129,7 +152,7 @@ class RunSummary:
 @click.option("--reconnect", is_flag=True, help="Reopen a lost port and restore the commands.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 @pose_options
-@rerun_options
+@recording_options
 @baud_option
 @connect_options
 @one_line_errors
@@ -144,18 +167,13 @@ def command(
     pose_text: str,
     calib_path: Path | None,
     pose_lost_s: float,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     baud: int,
     connect_timeout_s: float,
     reset_wait_s: float | None,
 ) -> None:
     """Open, upload, run, record, stop, summarise."""
     profile = profiles.load(profile_spec)
-    if save_path is not None or viewer:
-        # Import Rerun (seconds on a loaded machine, holding the GIL) before the session starts,
-        # not between the handshake and the first command where it starves the heartbeats.
-        import eccbridge.recording.rerun_logger  # noqa: F401
     summary = RunSummary()
     ended: EccbridgeError | None = None
     with (
@@ -166,13 +184,13 @@ def command(
         truth = rig.info.has(p.Capability.GROUND_TRUTH)
         if csv_path is not None:
             summary.csv = CsvWriter(csv_path, truth=truth, **pose.csv_columns())
-        recording = None
+        recorders = None
         try:
             meta = {"command": "run", "profile": f"{profile.name} ({profile.inline()})",
                     "parameters": f"rate {rate_hz} Hz, duration {duration_s}, "
                     f"reconnect {reconnect}"}  # fmt: skip
-            recording = start_recording(rig, save_path, viewer, meta)
-            pose.record_to(recording)
+            recorders = start_recording(rig, recording, meta)
+            pose.record_to(recorders.rerun if recorders is not None else None)
             rig.add_listener(summary)
             rig.add_listener(pose.watchdog)
             rig.reset_encoders()  # the wheels hang still: angle 0 is the paper's phi = 0
@@ -202,12 +220,16 @@ def command(
         finally:
             rig.remove_listener(summary)
             rig.remove_listener(pose.watchdog)
-            stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+            stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
             if summary.csv is not None:
                 summary.csv.close()
-        for line in summary.lines(rig, profile, ended) + pose.summary_lines():
-            click.echo(line)
-        if save_path is not None:
-            click.echo(f"recording: {save_path} (open it with: rerun {save_path})")
+        report = summary.report(rig, profile, ended)
+        report.add_lines("pose_summary", pose.summary_lines())
+        if recording.save is not None:
+            save = recording.save
+            report.add("recording", save, f"recording: {save} (open it with: rerun {save})")
+        if recording.mcap is not None:
+            report.add("mcap", recording.mcap, f"mcap: {recording.mcap}")
+        report.emit()
     if ended is not None:
         raise ended

@@ -18,7 +18,12 @@ from typing import Any, TextIO
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    close_recording,
+    open_recording,
+    recording_options,
+)
 from eccbridge.cli.values import FINITE, FRICTION, PARAM, POSITIVE, overrides_of
 from eccbridge.errors import UsageError
 
@@ -89,7 +94,7 @@ CSV_COLUMNS = (
     metavar="FILE",
     help="Write the trajectory as CSV to FILE ('-' for standard output).",
 )
-@rerun_options
+@recording_options
 @one_line_errors
 def command(
     duration_s: float,
@@ -99,8 +104,7 @@ def command(
     params_file: Path | None,
     rate_hz: float,
     csv_path: str | None,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
 ) -> None:
     """Integrate the paper's single-eccentric model (Table 3, from rest) and write x(t).
 
@@ -120,13 +124,13 @@ def command(
     meta = {"command": "simulate", "profile": f"duty {duty:g} for {duration_s:g} s",
             "parameters": ", ".join(f"{k} = {v!r}" for k, v in model_params.as_dict().items()),
             "rate": f"{rate_hz:g} Hz"}  # fmt: skip
-    recording = open_recording(save_path, viewer, meta)
+    recorders = open_recording(recording, meta)
     try:
         traj = simulate(model_params, duration_s, duty=duty, rate_hz=rate_hz)
-        if recording is not None:
-            recording.log_model(_columns(traj))
+        if recorders is not None:
+            recorders.log_model(_columns(traj))
     finally:
-        close_recording(recording)
+        close_recording(recorders)
 
     if csv_path is not None:
         if csv_path == "-":

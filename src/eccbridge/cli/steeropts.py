@@ -22,8 +22,9 @@ from typing import Any, TypeVar
 import click
 
 from eccbridge import protocol as p
+from eccbridge.cli.output import Report
 from eccbridge.cli.poseopts import OpenedPose, open_pose, pose_options
-from eccbridge.cli.rerunopts import start_recording, stop_recording
+from eccbridge.cli.recordopts import RecordingRequest, start_recording, stop_recording
 from eccbridge.cli.values import FiniteFloat
 from eccbridge.control.goto import require_pose_source
 from eccbridge.control.loop import LoopStats, Tick
@@ -152,43 +153,55 @@ class Session:
     csv: list[CsvWriter]
     pose: OpenedPose
 
-    def summary_tail(self, loop: LoopStats, ended: EccbridgeError | None) -> list[str]:
-        """The lines every summary ends with: the loop, the CSV, the pose source, and what the
+    def add_tail(self, report: Report, loop: LoopStats, ended: EccbridgeError | None) -> None:
+        """The facts every summary ends with: the loop, the CSV, the pose source, and what the
         device ended the run with (``ended:``, as ``run`` says it)."""
-        out = [
-            f"ticks: {loop.ticks} at {1.0 / loop.period_s:g} Hz, {loop.missed} missed, "
+        rate_hz = 1.0 / loop.period_s
+        report.add(
+            "loop",
+            {"ticks": loop.ticks, "rate_hz": rate_hz, "missed": loop.missed,
+             "commands_sent": loop.commands_sent},
+            f"ticks: {loop.ticks} at {rate_hz:g} Hz, {loop.missed} missed, "
             f"{loop.commands_sent} commands sent",
-            f"jitter: mean {loop.jitter_mean_s * 1e3:.2f} ms, rms "
-            f"{loop.jitter_rms_s * 1e3:.2f} ms, max {loop.jitter_max_s * 1e3:.2f} ms",
-        ]
-        out += [f"csv: {c.path} ({c.rows} rows)" for c in self.csv]
-        out += self.pose.summary_lines()
+        )  # fmt: skip
+        jitter = (loop.jitter_mean_s, loop.jitter_rms_s, loop.jitter_max_s)
+        report.add(
+            "jitter_s",
+            dict(zip(("mean", "rms", "max"), jitter, strict=True)),
+            "jitter: mean {:.2f} ms, rms {:.2f} ms, max {:.2f} ms".format(
+                *(j * 1e3 for j in jitter)
+            ),
+        )
+        for c in self.csv:
+            report.add("csv", {"path": c.path, "rows": c.rows}, f"csv: {c.path} ({c.rows} rows)")
+        report.add("pose", self.pose.label)
+        report.add_lines("pose_summary", self.pose.summary_lines())
         if ended is not None:
-            out.append(f"ended: {ended}")
-        return out
+            report.add("ended", str(ended), f"ended: {ended}")
 
 
 @contextlib.contextmanager
 def session(
     rig: Rig,
     csv_path: Path | None,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
     meta: dict[str, str],
     pose_args: tuple[str, Path | None, float],
 ) -> Iterator[Session]:
-    """The Rerun recording, the pose source (``--pose``, ``--calib``, ``--pose-lost``) and the
-    CSV (with the pose source's columns) attached for the run, detached and closed after it."""
+    """The recordings (``--save``, ``--mcap``, ...), the pose source (``--pose``, ``--calib``,
+    ``--pose-lost``) and the CSV (with the pose source's columns) attached for the run,
+    detached and closed after it."""
     assert rig.info is not None
     pose_text, calib_path, pose_lost_s = pose_args
     if parse_pose(pose_text).kind == "truth":
         require_pose_source(rig)  # before anything is written
     csv: CsvWriter | None = None
-    recording = None
+    recorders = None
     try:
-        recording = start_recording(rig, save_path, viewer, meta)
+        recorders = start_recording(rig, recording, meta)
+        logger = recorders.rerun if recorders is not None else None
         with open_pose(
-            rig, pose_text, calib_path, pose_lost_s, recording=recording, sync_csv=csv_path
+            rig, pose_text, calib_path, pose_lost_s, recording=logger, sync_csv=csv_path
         ) as pose:
             if csv_path is not None:
                 truth = rig.info.has(p.Capability.GROUND_TRUTH)
@@ -198,14 +211,13 @@ def session(
     finally:
         if csv is not None:
             rig.remove_listener(csv)
-        stop_recording(rig, recording)  # removed at once after the CSV: the same samples
+        stop_recording(rig, recorders)  # removed at once after the CSV: the same samples
         if csv is not None:
             csv.close()
 
 
-def finish(lines: list[str], ended: EccbridgeError | None) -> None:
-    """Print the summary, then fail with what the device ended the run with (if it did)."""
-    for line in lines:
-        click.echo(line)
+def finish(report: Report, ended: EccbridgeError | None) -> None:
+    """Print the summary (or its JSON), then fail with what the device ended the run with."""
+    report.emit()
     if ended is not None:
         raise ended

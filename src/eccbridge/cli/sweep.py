@@ -10,12 +10,14 @@ outputs hold every result so far.
 from __future__ import annotations
 
 import sys
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import click
 
 from eccbridge.cli.common import OneLineCommand, one_line_errors
+from eccbridge.cli.output import Report, json_option
 from eccbridge.cli.rerunopts import warn
 from eccbridge.cli.studyopts import executor_options
 from eccbridge.cli.values import FiniteFloat
@@ -81,6 +83,7 @@ def grid_axes(
     help="Directory for sweep.csv, sweep.md and sweep.svg.",
 )
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
+@json_option
 @one_line_errors
 def command(
     params: tuple[str, ...],
@@ -156,8 +159,15 @@ def command(
             if streamed is not None:
                 streamed.close()
     try:
-        csv_path, _md, svg_path = write(results, out_dir)
+        csv_path, md_path, svg_path = write(results, out_dir)
     except OSError as exc:
         raise UsageError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
     bad = sum(r.status != "ok" for r in results)
-    click.echo(f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}", err=True)
+    report = Report("sweep")
+    report.add(
+        "runs", len(results), f"{len(results)} runs ({bad} not finished): {csv_path}, {svg_path}"
+    )
+    report.add("not_finished", bad)
+    report.add("files", {"csv": csv_path, "markdown": md_path, "svg": svg_path})
+    report.add("results", [asdict(r) for r in results])
+    report.emit(err=True)

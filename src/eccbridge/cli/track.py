@@ -17,6 +17,7 @@ calibration 2 (the frames before a break are still tracked and written), no mark
 from __future__ import annotations
 
 import math
+import re
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -26,8 +27,14 @@ import click
 import numpy as np
 import numpy.typing as npt
 
-from eccbridge.cli.common import OneLineCommand, one_line_errors
-from eccbridge.cli.rerunopts import close_recording, open_recording, rerun_options
+from eccbridge.cli.common import OneLineCommand, OneLineGroup, one_line_errors
+from eccbridge.cli.output import Report, json_option
+from eccbridge.cli.recordopts import (
+    RecordingRequest,
+    close_recording,
+    open_recording,
+    recording_options,
+)
 from eccbridge.errors import UsageError
 
 U8Array = npt.NDArray[np.uint8]
@@ -51,12 +58,16 @@ def path_option(
     )
 
 
-class TrackGroup(click.Group):
-    """``track VIDEO ...`` runs the ``video`` subcommand; ``track NAME ...`` the others."""
+class TrackGroup(OneLineGroup):
+    """``track VIDEO ...`` runs the ``video`` subcommand; ``track NAME ...`` the others (after
+    any ``-v``/``-q`` of the group's)."""
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        if args and args[0] not in self.commands and args[0] not in ("--help", "-h"):
-            args = ["video", *args]
+        i = 0
+        while i < len(args) and re.fullmatch(r"-(v+|q+)|--(verbose|quiet)", args[i]):
+            i += 1
+        if i < len(args) and args[i] not in self.commands and args[i] not in ("--help", "-h"):
+            args = [*args[:i], "video", *args[i:]]
         return super().parse_args(ctx, args)
 
 
@@ -217,7 +228,8 @@ def _frames_again(path: Path) -> Iterator[U8Array]:
     help="Encoder counts per wheel revolution of the rig that wrote --run (its wheel sync).",
 )  # fmt: skip
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-@rerun_options
+@recording_options
+@json_option
 @one_line_errors
 def video_command(
     video_path: Path,
@@ -228,8 +240,7 @@ def video_command(
     truth_path: Path | None,
     counts_per_rev: int,
     no_progress: bool,
-    save_path: Path | None,
-    viewer: bool,
+    recording: RecordingRequest,
 ) -> None:
     """Track, fit the clock, write, record, summarise."""
     _need_opencv()
@@ -273,8 +284,8 @@ def video_command(
             write_merged_csv(csv_path, run_header, run_cols, result, clock)
         else:
             write_track_csv(csv_path, result)
-    if save_path is not None or viewer:
-        _record(video_path, result, calib, clock, run_cols, truth, save_path, viewer)
+    if recording.any:
+        _record(video_path, result, calib, clock, run_cols, truth, recording, counts_per_rev)
     if not result.found:
         raise TrackingError(
             f"{video_path}: no case marker ({calib.layout.dictionary} ids "
@@ -284,20 +295,32 @@ def video_command(
     dup = sum(1 for o in result.observations if o.duplicate)
     res = [o.residual_px for o in result.observations if o.found]
     speed = n / result.fps / result.cpu_s if result.cpu_s > 0 else math.inf
-    lines = [
-        f"video: {video_path} ({video.size[0]}x{video.size[1]}, {result.fps:g} fps, {n} frames)",
-        f"tracked: {result.found} frames, {lost} lost, {dup} duplicates; reprojection median "
-        f"{float(np.median(res)):.3f} px",
-        f"speed: {speed:.1f}x real time ({1e3 * result.cpu_s / max(n, 1):.2f} ms a frame)",
-    ]
+    report = Report("track")
+    report.add("video", {"path": video_path, "width_px": video.size[0],
+                         "height_px": video.size[1], "fps": result.fps, "frames": n},
+               f"video: {video_path} ({video.size[0]}x{video.size[1]}, {result.fps:g} fps, "
+               f"{n} frames)")  # fmt: skip
+    median_px = float(np.median(res))
+    report.add("tracked", {"frames": result.found, "lost": lost, "duplicates": dup,
+                           "reprojection_median_px": median_px},
+               f"tracked: {result.found} frames, {lost} lost, {dup} duplicates; reprojection "
+               f"median {median_px:.3f} px")  # fmt: skip
+    ms = 1e3 * result.cpu_s / max(n, 1)
+    report.add("speed", {"x_real_time": speed, "ms_per_frame": ms},
+               f"speed: {speed:.1f}x real time ({ms:.2f} ms a frame)")  # fmt: skip
     if clock is not None:
-        lines.append(clock.summary())
+        report.add("sync", clock.summary(), clock.summary())
     if truth is not None:
-        lines += accuracy_lines(result, truth)
+        accuracy = accuracy_lines(result, truth)
+        report.add("accuracy", accuracy)
+        for line in accuracy:
+            report.note(line)
     if csv_path is not None:
-        lines.append(f"csv: {csv_path}")
-    for line in lines:
-        click.echo(line)
+        report.add("csv", csv_path, f"csv: {csv_path}")
+    for key, path in (("recording", recording.save), ("mcap", recording.mcap)):
+        if path is not None:
+            report.add(key, path, f"{key}: {path}")
+    report.emit()
     if result.broken is not None:
         kept = f"; the {n} frames before it are tracked" + (f" in {csv_path}" if csv_path else "")
         raise VideoError(f"{video_path}: {result.broken}{kept}")
@@ -310,22 +333,24 @@ def _record(
     clock: Any,
     run_cols: dict[str, list[str]],
     truth: dict[int, tuple[float, float, float]] | None,
-    save_path: Path | None,
-    viewer: bool,
+    request: RecordingRequest,
+    counts_per_rev: int,
 ) -> None:
-    """The recording: the run (if any), then the frames with their markers and poses."""
-    from eccbridge.vision.rerun_view import CameraLogger, camera_blueprint
-
+    """The recording: the run (if any), then the frames (Rerun: with their markers and poses;
+    MCAP: the poses)."""
     meta = {"command": "track", "video": str(video_path), "calibration": calib.source}
     if clock is not None:
         meta["sync"] = clock.summary()
-    columns = open_recording(save_path, viewer, meta)
-    if columns is None:
+    recording = open_recording(request, meta, counts_per_rev=counts_per_rev)
+    if recording is None:
         return
     try:
-        columns.rec.send_blueprint(camera_blueprint())
+        if recording.rerun is not None:
+            from eccbridge.vision.rerun_view import camera_blueprint
+
+            recording.rerun.rec.send_blueprint(camera_blueprint())
         if run_cols:
-            from eccbridge.recording.csv_writer import BASE_COLUMNS
+            from eccbridge.recording.columns import BASE_COLUMNS
 
             if all(c in run_cols for c in BASE_COLUMNS):
                 cols = {
@@ -334,15 +359,40 @@ def _record(
                 }
                 for k in ("seq", "enc0", "enc1", "flags", "mode0", "mode1"):
                     cols[k] = cols[k].astype(np.int64)
-                columns.log_run(cols)
-        led = None if calib.led is None else (calib.led.x_px, calib.led.y_px, calib.led.radius_px)
-        logger = CameraLogger(columns.rec, led=led)
-        for obs, image in zip(result.observations, _frames_again(video_path), strict=False):
-            t = float(clock.to_device(obs.t_s)) if clock is not None else obs.t_s
-            logger.log(t, obs, image, truth.get(obs.index) if truth is not None else None)
-        logger.flush()
+                recording.log_run(cols)
+        t_s = result.array("t_s")
+        if clock is not None:
+            t_s = np.asarray(clock.to_device(t_s), dtype=np.float64)
+        if recording.mcap is not None:
+            frames = {"t_s": t_s, "frame": np.array([o.index for o in result.observations])}
+            for name, field in (("x_m", "x_m"), ("y_m", "y_m"), ("theta_rad", "theta_rad"),
+                                ("phi0_rad", "phi0_rad"), ("phi1_rad", "phi1_rad"),
+                                ("reproj_px", "residual_px")):  # fmt: skip
+                frames[name] = result.array(field)
+            recording.log_camera(frames)
+        if recording.rerun is not None:
+            _log_frames(recording.rerun.rec, video_path, result, calib, t_s, truth)
     finally:
-        close_recording(columns)
+        close_recording(recording)
+
+
+def _log_frames(
+    rec: Any,
+    video_path: Path,
+    result: Any,
+    calib: Any,
+    t_s: Any,
+    truth: dict[int, tuple[float, float, float]] | None,
+) -> None:
+    """The frames with the markers found drawn over them, and the poses, to Rerun."""
+    from eccbridge.vision.rerun_view import CameraLogger
+
+    led = None if calib.led is None else (calib.led.x_px, calib.led.y_px, calib.led.radius_px)
+    logger = CameraLogger(rec, led=led)
+    frames = zip(result.observations, t_s.tolist(), _frames_again(video_path), strict=False)
+    for obs, t, image in frames:
+        logger.log(t, obs, image, truth.get(obs.index) if truth is not None else None)
+    logger.flush()
 
 
 # ---------------------------------------------------------------------- calibrate
