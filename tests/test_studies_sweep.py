@@ -127,6 +127,7 @@ def test_a_fitted_parameter_file_and_surface_names(tmp_path: Path) -> None:
         (["--param", "nonsense=1"], "not a parameter"),
         (["--param", "mu"], "expected NAME=v1,v2"),
         (["--param", "mu=a"], "'a' is neither a number nor a known surface"),
+        (["--mu", "glass,nan"], "'nan' is not a finite number"),
         (["--param", "m1_kg=a"], "'a' is not a number"),
         (["--params", "/nonexistent.toml"], "cannot read parameter file"),
         (["--profile", "w0=duty:-1@2rev", "--duty", "1"], "the profile drives the wheels"),

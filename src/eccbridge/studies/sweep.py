@@ -225,7 +225,7 @@ def _values(name: str, texts: Sequence[str]) -> list[str]:
     if name == "mu":  # a surface of the library by name, as wherever --mu is taken
         from eccbridge.surfaces import lookup_mu
 
-        return [t if _is_number(t) else f"{lookup_mu(t)!r}" for t in texts]
+        texts = [t if _is_number(t) else f"{lookup_mu(t)!r}" for t in texts]
     for t in texts:
         try:
             v = float(t)
