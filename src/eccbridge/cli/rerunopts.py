@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from eccbridge.cli.recordopts import device_metadata
+from eccbridge.cli import recordopts
+from eccbridge.cli.recordopts import LiveRecording, OfflineRecording, RecordingRequest
 
 if TYPE_CHECKING:  # rerun is imported only by a command that records
     from eccbridge.recording.rerun_logger import ColumnLogger, RerunLogger
@@ -49,68 +50,25 @@ def rerun_options(func: F) -> F:
 def start_recording(
     rig: Rig, save: Path | None, viewer: bool, meta: Mapping[str, str]
 ) -> RerunLogger | None:
-    """Attach a :class:`~eccbridge.recording.rerun_logger.RerunLogger` to ``rig`` (or None).
-
-    Returns None when neither ``--save`` nor a reachable viewer asks for a recording; rerun is
-    only imported when one does, so commands without these options start as fast as before.
-    """
-    if save is None and not viewer:
-        return None
-    from eccbridge.recording import rerun_logger as rl
-
-    rec = rl.open_stream(save, viewer)
-    if rec is None:
-        return None
-    info = rig.info
-    cpr = info.counts_per_rev if info is not None else rl.DEFAULT_COUNTS_PER_REV
-    logger = rl.RerunLogger(rec, counts_per_rev=cpr)
-    logger.log_metadata({**device_metadata(info), **meta})
-    rig.add_listener(logger)
-    return logger
+    """Attach a :class:`~eccbridge.recording.rerun_logger.RerunLogger` to ``rig`` (or None):
+    :func:`eccbridge.cli.recordopts.start_recording` with these two options."""
+    recording = recordopts.start_recording(rig, RecordingRequest(save, viewer), meta)
+    return recording.rerun if recording is not None else None
 
 
 def stop_recording(rig: Rig, logger: RerunLogger | None) -> None:
     """Detach and close the logger (footer written); problems become warnings, never errors."""
-    if logger is None:
-        return
-    try:
-        rig.remove_listener(logger)
-        logger.close()
-    except Exception as exc:  # the command's own outcome must stand
-        warn(f"the Rerun recording may be incomplete: {exc}")
-        return
-    if logger.error is not None:
-        warn(f"the Rerun recording may be incomplete: {logger.error}")
-    if logger.dropped:
-        warn(f"the Rerun recording dropped {logger.dropped} samples (the logger fell behind)")
+    recordopts.stop_recording(rig, None if logger is None else LiveRecording(rerun=logger))
 
 
 def open_recording(save: Path | None, viewer: bool, meta: Mapping[str, str]) -> ColumnLogger | None:
-    """A stream for a command without a rig (``simulate``, ``replay``), metadata logged, or None.
-
-    Opened before the work starts, so an unwritable ``--save`` path is refused at once and a
-    run that fails half-way still leaves a valid (shorter) recording after
-    :func:`close_recording`.
-    """
-    if save is None and not viewer:
-        return None
-    from eccbridge.recording import rerun_logger as rl
-
-    rec = rl.open_stream(save, viewer)
-    if rec is None:
-        return None
-    columns = rl.ColumnLogger(rec)
-    columns.log_metadata(meta)
-    return columns
+    """A stream for a command without a rig, metadata logged, or None: opened before the work
+    starts (:func:`eccbridge.cli.recordopts.open_recording` with these two options)."""
+    recording = recordopts.open_recording(RecordingRequest(save, viewer), meta)
+    return recording.rerun if recording is not None else None
 
 
 def close_recording(columns: ColumnLogger | None) -> None:
-    """Flush and disconnect (the footer); a failure is a warning, never the command's error."""
-    if columns is None:
-        return
-    from eccbridge.recording import rerun_logger as rl
-
-    try:
-        rl.close_stream(columns.rec)
-    except Exception as exc:
-        warn(f"the Rerun recording may be incomplete: {exc}")
+    """Finish and close the stream (the footer); a failure is a warning, never the command's
+    error (:func:`eccbridge.cli.recordopts.close_recording`)."""
+    recordopts.close_recording(None if columns is None else OfflineRecording(columns, None))
